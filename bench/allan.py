@@ -1,14 +1,15 @@
 """Allan-deviation speed: vimu against allantools.oadev on the same record and the same τ.
 
-    python bench/allan.py [--samples 10000000] [--channels 6] [--repeat 1] [--out DIR]
+    python bench/allan.py [--samples 10000000] [--channels 6] [--repeat 3] [--out DIR]
 
 A 100 Hz IMU-like record (white noise, a rate random walk and gravity on the accelerometer
 channels) of ``--samples`` × ``--channels``; both libraries on the octave grid (m = 1, 2, 4, …,
-as allantools' ``taus="octave"``, restricted to the τ both return), both on one thread.
-Prints the largest relative difference of vimu from allantools, the wall and CPU time of each
-side by side with the speed ratio, and the load average (another busy process on the 2 cores
-slows both); with ``--out``, writes ``allan_bench.json``. Target: vimu ≥ 10× faster at
-10⁷ samples × 6 channels.
+as allantools' ``taus="octave"``, restricted to the τ both return), both on one thread, run
+``--repeat`` times each, taking turns; the fastest run of each counts, as ``timeit`` does (a
+busy neighbour on the machine only ever adds time). Prints the largest relative difference of
+vimu from allantools, the fastest and the slowest wall time and the CPU time of each side by
+side with the speed ratio, and the load average; with ``--out``, writes ``allan_bench.json``.
+Target: vimu ≥ 10× faster at 10⁷ samples × 6 channels.
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=10_000_000)
     ap.add_argument("--channels", type=int, default=6)
-    ap.add_argument("--repeat", type=int, default=1, help="runs of each; the fastest is kept")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each, taking turns; the fastest counts")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     y = record(args.samples, args.channels)
@@ -68,23 +69,26 @@ def main() -> None:
 
     labels = ("allantools", "vimu")
     runs = (lambda: theirs(y), lambda: allan_deviation(y, RATE, grid="octave"))
-    best: list[tuple[float, float]] = [(np.inf, np.inf)] * 2
+    times: list[list[tuple[float, float]]] = [[], []]  # (wall, CPU) s of every run
     out: list[object] = [None] * 2
     for _ in range(args.repeat):
         for i, run in enumerate(runs):
             out[i], wall, cpu = timed(run)
-            best[i] = min(best[i], (wall, cpu))
+            times[i].append((wall, cpu))
 
     ref, ours = out
     rel, n_taus = max_rel_diff(ours, ref)
     load = os.getloadavg()
+    best = [min(t) for t in times]
     print(f"tau values compared: {n_taus} per channel (octave grid, m = 1 .. {int(ours.m[-1])})")
     print(f"max relative difference from allantools: {rel:.2e}")
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, {cpus} CPUs usable")
     base_wall, base_cpu = best[0]
-    print(f"{'':12s} {'wall s':>8s} {'CPU s':>8s}   speed-up wall / CPU")
-    for label, (wall, cpu) in zip(labels, best, strict=True):
-        print(f"{label:12s} {wall:8.2f} {cpu:8.2f}   {base_wall / wall:5.1f}x / {base_cpu / cpu:4.1f}x")
+    print(f"fastest of {args.repeat}: {'wall s':>8s} {'CPU s':>8s}   speed-up wall / CPU   every run, wall s")
+    for label, (wall, cpu), every in zip(labels, best, times, strict=True):
+        walls = " / ".join(f"{w:.2f}" for w, _ in every)
+        ratios = f"{base_wall / wall:5.1f}x / {base_cpu / cpu:4.1f}x"
+        print(f"{label:12s} {wall:8.2f} {cpu:8.2f}   {ratios}   {walls}")
     print("target: vimu >= 10x faster (wall)")
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
@@ -93,11 +97,14 @@ def main() -> None:
             "channels": args.channels,
             "taus": n_taus,
             "max_rel_diff": rel,
+            "repeat": args.repeat,
             "allantools_wall_s": base_wall,
             "allantools_cpu_s": base_cpu,
             "vimu_wall_s": best[1][0],
             "vimu_cpu_s": best[1][1],
             "ratio_wall": base_wall / best[1][0],
+            "allantools_walls_s": [w for w, _ in times[0]],
+            "vimu_walls_s": [w for w, _ in times[1]],
             "load_avg": load,
             "cpus": cpus,
         }

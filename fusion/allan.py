@@ -8,8 +8,8 @@ rate-type data ``y`` (gyro rad/s, accel m/s²) sampled at ``f = 1/τ0``::
 with ``X = [0, cumsum(y − ȳ)]`` (``N = n + 1`` points) in units of ``y`` · samples, so no
 ``dt`` enters the sums: τ = m/f in seconds is the only time quantity. Subtracting the mean
 first keeps the cumulative sum small (gravity on an accelerometer would otherwise cost
-digits); the Allan variance is invariant to a constant offset. One pass over the record per
-τ, vectorized over channels and done in cache-sized blocks.
+digits); the Allan variance is invariant to a constant offset. All τ come from one sweep over
+each channel in cache-sized blocks (see :func:`overlapping_allan_variance`).
 
 Confidence intervals use the equivalent degrees of freedom (EDF) of the overlapping Allan
 variance by Greenhall & Riley's algorithm (``vimu.fusion.edf``; phase as point samples of the
@@ -35,9 +35,13 @@ from vimu.fusion.edf import edf_greenhall
 ONE_SIGMA = 0.6826894921370859  # erf(1/√2): the default ±1σ confidence level
 DEFAULT_JITTER_TOLERANCE = 0.05  # max |Δt − τ0| / τ0 before a record counts as non-uniform
 _BLOCK = 8192  # phase path: samples per block; the three windows of X and the buffer stay in L2
-_CHUNK = 65536  # octave path: samples per octave per step; a, b and the scratch fit in L2
 _DOT = 8192  # longest BLAS dot: OpenBLAS spreads longer ones over threads, up to 100× slower under load
+_CHUNK = 65536  # octave path, long lags: samples per octave per step; a, b and the scratch fit in L2
+_LOCAL_OCTAVES = 12  # octave path: lags below 2^12 go chunk by chunk through scratch, with that halo
+_LOCAL_CHUNK = 4 * _DOT  # samples a chunk there: the three scratch buffers fit in L2
 _ALIGN = 8  # float64s per 64-byte cache line: stores that straddle lines cost about double
+_GROUP = 3  # channels copied out of an (n, k) record per pass: one column alone costs a whole pass
+_GATHER_BLOCK = 4096  # record rows transposed per step
 _MAX_CONDITION = 1e5  # octave sums: above it, recomputed from the phase
 
 
@@ -337,6 +341,114 @@ def _sum_squares(t: np.ndarray) -> float:
     return total
 
 
+def _local_octaves(d: np.ndarray, b: int, full: list, head: list, tail: list) -> None:
+    """Octaves ``0 .. b−1`` (lags 1 … 2^(b−1)) of the centred samples ``d`` (n,), chunk by chunk.
+
+    Each chunk of ``_LOCAL_CHUNK`` entries, with a halo of ``2^b − 1`` samples, is copied to
+    scratch and doubled octave to octave between two scratch buffers (``D_2L[i] = D_L[i] +
+    D_L[i+L]``) while it is in cache; no octave writes over data another still needs, so
+    nothing is copied back (an in-place sum of overlapping slices would need that). The last
+    doubling writes ``D_{2^b}`` over ``d[: n + 1 − 2^b]``: the next chunk reads only samples
+    after it. For each octave ``j`` it adds ``Σ D²`` over all ``n + 1 − 2^j`` entries to
+    ``full[j]``, over the first ``2^j`` to ``head[j]`` and over the last ``2^j`` to ``tail[j]``.
+    """
+    n = d.size
+    top_lag = 1 << b
+    count = n + 1 - top_lag  # entries of D_{2^b}
+    width = _LOCAL_CHUNK + top_lag - 1  # samples a whole chunk reads
+    src_buf, *bufs = (_aligned(width) for _ in range(3))
+
+    def chunk(lo: int) -> None:  # any chunk, with the first one's heads and the last one's tails
+        hi = min(lo + _LOCAL_CHUNK, count)
+        last = hi == count
+        size = hi - lo + top_lag - 1
+        src = src_buf[:size]
+        src[:] = d[lo : lo + size]
+        for j in range(b):
+            lag = 1 << j
+            full[j] += _sum_squares(src[: size if last else hi - lo])  # the last owns all left
+            if lo == 0:
+                head[j] = _sum_squares(src[:lag])
+            if last:
+                tail[j] = _sum_squares(src[size - lag : size])
+            out = d[lo:hi] if j == b - 1 else bufs[j & 1][: size - lag]
+            np.add(src[: size - lag], src[lag:size], out=out)
+            src, size = out, size - lag
+
+    # The chunks between the first and the last all have one shape: their views are made once
+    # and their dots land in one array, summed at the end (per-call overhead was a third of
+    # the time at this chunk size).
+    starts = range(0, count, _LOCAL_CHUNK)
+    middle = starts[1:-1]
+    steps = []
+    src, size = src_buf, width
+    for j in range(b):
+        lag = 1 << j
+        out = bufs[j & 1][: size - lag] if j < b - 1 else None  # None: into d
+        steps.append((src[:_LOCAL_CHUNK].reshape(-1, _DOT), src[: size - lag], src[lag:size], out))
+        src, size = out, size - lag
+    dots = np.empty((len(middle), b, _LOCAL_CHUNK // _DOT))
+    chunk(0)
+    for c, lo in enumerate(middle):
+        src_buf[:] = d[lo : lo + width]
+        for j, (rows, a, a_ahead, out) in enumerate(steps):
+            np.vecdot(rows, rows, out=dots[c, j])
+            np.add(a, a_ahead, out=d[lo : lo + _LOCAL_CHUNK] if out is None else out)
+    if len(starts) > 1:
+        chunk(starts[-1])
+    for j, v in enumerate(dots.sum(axis=(0, 2))):
+        full[j] += float(v)
+
+
+def _swept_octaves(d: np.ndarray, n: int, b: int, top: int, full: list, head: list, tail: list) -> None:
+    """Octaves ``b .. top−1`` from ``D_{2^b}`` in ``d[: n + 1 − 2^b]`` (consumed), in one sweep.
+
+    Lags of 2^b and more reach beyond a chunk's halo, so these octaves are built in place in
+    ``d``: all advance together, ``_CHUNK`` samples a step, each trailing the one below by its
+    lag, so the record is swept once for all of them while it is in cache. Octave ``j`` builds
+    the next one over the first ``T = n + 1 − 2^(j+1)`` entries and never writes the last
+    ``2^j``, summed at the end; the top octave only supplies its ``Σ D²``. Same sums as
+    :func:`_local_octaves`.
+    """
+    lags = [1 << j for j in range(b, top)]
+    counts = [n + 1 - lag for lag in lags]  # entries of each D
+    ends = counts[1:] + counts[-1:]  # entries each octave builds; the top one: all of its own
+    fronts = [0] * len(lags)
+    t = _aligned(_CHUNK)
+    while fronts[-1] < ends[-1]:
+        ready = counts[0]  # d[:ready] holds D_lag for the octave at hand
+        for i, lag in enumerate(lags):
+            build = i < len(lags) - 1
+            lo = fronts[i]
+            hi = min(ready - (lag if build else 0), lo + _CHUNK)
+            if hi >= ends[i]:
+                hi = ends[i]
+            else:
+                hi -= hi % _ALIGN  # keep chunks on cache lines: misaligned stores cost double
+            if hi > lo:
+                a = d[lo:hi]
+                full[b + i] += _sum_squares(a)
+                if lo < lag:
+                    head[b + i] += _sum_squares(d[lo : min(hi, lag)])
+                if build:
+                    bb = d[lo + lag : hi + lag]
+                    if lag < hi - lo:
+                        # bb overlaps a, where numpy falls back to a slow path: add out of place
+                        s = t[: hi - lo]
+                        np.add(a, bb, out=s)
+                        a[:] = s
+                    else:
+                        a += bb
+                fronts[i] = hi
+            ready = fronts[i]
+    for i in range(len(lags) - 1):
+        rest = _sum_squares(d[ends[i] : counts[i]])
+        full[b + i] += rest
+        tail[b + i] = rest
+        if lags[i] > ends[i]:  # the head runs on into the tail
+            head[b + i] += _sum_squares(d[ends[i] : lags[i]])
+
+
 def _octave_sums(d: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Σ_i (X[i+2m] − 2X[i+m] + X[i])² for averaging factors ``m`` that are powers of two, and
     each sum's condition number: two (len(m),) arrays.
@@ -344,64 +456,29 @@ def _octave_sums(d: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ``d`` (n,) holds the centred samples, i.e. the lag-1 window sums ``D_1``, and is consumed.
     With ``D_m[i] = X[i+m] − X[i]`` (the sum of ``m`` samples, ``n + 1 − m`` of them) the second
     difference is ``D_m[i+m] − D_m[i]`` and ``D_2m[i] = D_m[i] + D_m[i+m]``, so with
-    ``T = n + 1 − 2m`` differences::
+    ``T = n + 1 − 2m`` differences, ``F = Σ D_m²`` over all entries and ``H``, ``E`` over the
+    first and the last ``m``::
 
-        Σ_{i<T} (D_m[i+m] − D_m[i])² = 2 Σ_{i<T} D_m[i]² + 2 Σ_{m≤i<m+T} D_m[i]² − Σ_{i<T} D_2m[i]²:
+        Σ_{i<T} (D_m[i+m] − D_m[i])² = 2 (F − E) + 2 (F − H) − Σ D_2m²:
 
-    each octave costs one dot and one addition that builds the next octave in place, no
-    difference. All octaves advance together, ``_CHUNK`` samples a step, each trailing the
-    one below by its lag, so the record is swept once for all τ while it is in cache; one
-    octave more than ``m`` needs supplies the last ``Σ D_2m²``. What stays behind in
-    ``d[T_m : T_m + m]`` is ``D_m``'s tail (octave ``m`` never writes there), summed at the end.
-    The identity cancels where the window sums are large against their differences (drift,
-    motion): the condition number ``(2ΣD_m² + 2ΣD_m² + ΣD_2m²) / sum`` bounds the relative
-    error at about ``5e-16`` times it (measured); the caller recomputes those τ exactly.
+    each octave costs one dot and one addition that builds the next octave, no difference.
+    Octaves up to lag ``2^(_LOCAL_OCTAVES − 1)`` go chunk by chunk through scratch
+    (:func:`_local_octaves`), the longer lags in one in-place sweep (:func:`_swept_octaves`);
+    one octave more than ``m`` needs supplies the last ``Σ D_2m²``. The identity cancels where
+    the window sums are large against their differences (drift, motion): the condition
+    number ``(2(F − E) + 2(F − H) + Σ D_2m²) / sum`` bounds the relative error at about
+    ``5e-16`` times it (measured); the caller recomputes those τ exactly.
     """
     n = d.size
     top = int(m[-1]).bit_length() + 1  # octaves 1, 2, …, 2·m[-1]
-    lags = [1 << j for j in range(top)]
-    ends = [n + 1 - 2 * lag for lag in lags[:-1]]  # T of each octave; the extra one: its whole D
-    ends.append(ends[-1])
-    fronts = [0] * top
-    inner = [0.0] * top  # Σ_{i<T} D²
-    head = [0.0] * top  # Σ_{i<lag} D²
-    t = _aligned(_CHUNK)
-    while fronts[-1] < ends[-1]:
-        ready = n  # d[:ready] holds D_lag for the octave at hand
-        for j, lag in enumerate(lags):
-            build = j < top - 1
-            lo = fronts[j]
-            hi = min(ready - (lag if build else 0), lo + _CHUNK)
-            if hi >= ends[j]:
-                hi = ends[j]
-            else:
-                hi -= hi % _ALIGN  # keep chunks on cache lines: misaligned stores cost double
-            if hi > lo:
-                a = d[lo:hi]
-                inner[j] += _sum_squares(a)
-                if lo < lag:
-                    head[j] += _sum_squares(d[lo : min(hi, lag)])
-                if build:
-                    b = d[lo + lag : hi + lag]
-                    if lag < hi - lo:
-                        # b overlaps a, where numpy falls back to a slow path: add out of place
-                        s = t[: hi - lo]
-                        np.add(a, b, out=s)
-                        a[:] = s
-                    else:
-                        a += b
-                fronts[j] = hi
-            ready = fronts[j]
-    tail = [0.0] * top
-    for j in range(top - 1):
-        lo, hi = ends[j], (n if j == 0 else ends[j - 1])
-        tail[j] = _sum_squares(d[lo:hi])
-        if lags[j] > lo:  # the head runs on into the tail
-            head[j] += _sum_squares(d[lo : lags[j]])
+    b = min(_LOCAL_OCTAVES, top - 1)
+    full, head, tail = [0.0] * top, [0.0] * top, [0.0] * top
+    _local_octaves(d, b, full, head, tail)
+    _swept_octaves(d, n, b, top, full, head, tail)
     j = np.array([int(v).bit_length() - 1 for v in m])
-    inner, head, tail = np.array(inner), np.array(head), np.array(tail)
-    own = 2 * inner[j] + 2 * (inner[j] + tail[j] - head[j])
-    doubled = inner[j + 1] + tail[j + 1]
+    full, head, tail = np.array(full), np.array(head), np.array(tail)
+    own = 2 * (full[j] - tail[j]) + 2 * (full[j] - head[j])
+    doubled = full[j + 1]
     sums = own - doubled
     with np.errstate(invalid="ignore", divide="ignore"):
         condition = np.where(sums > 0, (own + doubled) / sums, np.where(own + doubled > 0, np.inf, 1.0))
@@ -430,24 +507,36 @@ def _phase_sums(x: np.ndarray, m: np.ndarray) -> np.ndarray:
     return sums
 
 
-def _prepare(samples: np.ndarray, octave: bool, x: np.ndarray) -> None:
-    """Fill ``x`` (n + 1,) from one channel ``samples`` (n,): ``x[1:]`` the samples less an
-    offset near their mean (σ² ignores it; small numbers keep digits), or for the phase path
-    ``x`` the phase ``[0, cumsum]`` of the samples less their mean."""
+def _gather(samples: np.ndarray, rows: np.ndarray) -> None:
+    """Fill ``rows[:, 1:]`` (g, n) with the channels ``samples`` (n, g) less an offset near
+    each one's mean (σ² ignores it; small numbers keep digits), in blocks that turn the
+    record's rows into channel rows while they are in cache: one pass over the record."""
+    offset = np.mean(samples[:_CHUNK], axis=0)[:, None]
+    n = samples.shape[0]
     with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf are reported from the sums
+        for lo in range(0, n, _GATHER_BLOCK):
+            hi = min(lo + _GATHER_BLOCK, n)
+            np.subtract(samples[lo:hi].T, offset, out=rows[:, 1 + lo : 1 + hi])
+
+
+def _to_phase(x: np.ndarray) -> None:
+    """``x`` (n + 1,) with the centred samples in ``x[1:]`` → the phase ``[0, cumsum]`` of the
+    samples less their mean (else the cumulative sum drifts with the residual mean)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        x[0] = 0.0
         col = x[1:]
-        np.subtract(samples, np.mean(samples[:_CHUNK]), out=col)
-        if not octave:
-            x[0] = 0.0
-            col -= col.mean()  # else the cumulative sum drifts with the residual mean
-            np.cumsum(col, out=col)
+        col -= col.mean()
+        np.cumsum(col, out=col)
 
 
-def _aligned(size: int, offset: int = 0) -> np.ndarray:
-    """An empty float64 array of ``size`` whose element ``offset`` starts a 64-byte cache line."""
-    raw = np.empty(size + _ALIGN)
+def _aligned(size: int, offset: int = 0, rows: int = 1) -> np.ndarray:
+    """An empty float64 array of ``size`` (``rows`` > 1: of shape (rows, size)) whose element
+    ``offset`` (of each row) starts a 64-byte cache line."""
+    stride = -(-size // _ALIGN) * _ALIGN
+    raw = np.empty(rows * stride + _ALIGN)
     start = (-(raw.ctypes.data // 8) - offset) % _ALIGN
-    return raw[start : start + size]
+    out = raw[start : start + rows * stride].reshape(rows, stride)[:, :size]
+    return out if rows > 1 else out[0]
 
 
 def overlapping_allan_variance(
@@ -455,34 +544,35 @@ def overlapping_allan_variance(
 ) -> np.ndarray:
     """σ²(m) of rate data ``y`` (n, k) for sorted unique averaging factors ``m``: (len(m), k), units y².
 
-    Each channel is copied out of ``y`` with an offset near its mean removed (σ² ignores it;
+    Channels are copied out of ``y`` three at a time, in one pass over the record (a column
+    alone costs a whole pass), with an offset near each one's mean removed (σ² ignores it;
     small numbers keep digits). When every m is a power of two (the octave grid) the sums
     come from window sums doubled from octave to octave (:func:`_octave_sums`), otherwise
     from the phase ``X = [0, cumsum]`` (:func:`_phase_sums`); both sweep the record once, in
-    cache-sized blocks, for all τ. Channels go one after another through one reused buffer:
-    memory is one float64 copy of a channel, 8 bytes a sample, plus ~1 MB of scratch (a second
-    thread, copying out the next channel or summing another, measured slower on 2 cores).
-    A channel with NaN/inf or a constant one is refused, naming ``channels[c]`` and ``source``
-    (the first such channel).
+    cache-sized blocks, for all τ. Memory: three float64 channel rows, 24 bytes a sample,
+    plus ~1 MB of scratch (a second thread, summing another channel, measured slower on 2
+    cores). A channel with NaN/inf or a constant one is refused, naming ``channels[c]`` and
+    ``source`` (the first such channel).
     """
     n, k = y.shape
     names = channels or tuple(f"ch{c}" for c in range(k))
     m = np.asarray(m, dtype=np.int64)
     terms = n + 1 - 2 * m
     octave = bool(np.all((m & (m - 1)) == 0))
-    x = _aligned(n + 1, offset=1)  # x[1:] on a cache line
+    buf = _aligned(n + 1, offset=1, rows=min(_GROUP, k))  # row[1:] on a cache line
 
-    def channel_sums(c: int) -> np.ndarray:
-        _prepare(y[:, c], octave, x)
+    def channel_sums(c: int, x: np.ndarray) -> np.ndarray:
         with np.errstate(invalid="ignore", over="ignore"):
             if octave:
                 sums, condition = _octave_sums(x[1:], m)
                 # Ill-conditioned τ (error beyond ~5e-11): the exact differences of the phase.
                 redo = np.isfinite(sums) & (condition > _MAX_CONDITION)
                 if redo.any():
-                    _prepare(y[:, c], False, x)
+                    _gather(y[:, c : c + 1], x[None])
+                    _to_phase(x)
                     sums[redo] = _phase_sums(x, m[redo])
             else:
+                _to_phase(x)
                 sums = _phase_sums(x, m)
         # NaN/inf samples end up in the sums and a constant channel has only zero
         # differences: the samples are looked at again only then.
@@ -492,7 +582,11 @@ def overlapping_allan_variance(
             raise _constant_channel(y[:, c], names[c], source)
         return sums
 
-    sums = [channel_sums(c) for c in range(k)]
+    sums = []
+    for c0 in range(0, k, _GROUP):
+        rows = buf.reshape(-1, buf.shape[-1])[: min(_GROUP, k - c0)]
+        _gather(y[:, c0 : c0 + rows.shape[0]], rows)
+        sums += [channel_sums(c0 + r, x) for r, x in enumerate(rows)]
     return np.stack(sums, axis=1) / (2.0 * m[:, None] ** 2 * terms[:, None])
 
 

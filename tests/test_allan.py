@@ -94,6 +94,19 @@ def test_octave_path_short_records():
         np.testing.assert_allclose(overlapping_allan_variance(y, m), truth, rtol=1e-12, atol=0)
 
 
+@pytest.mark.parametrize("n", [36863, 36864, 102400])
+def test_octave_path_chunk_edges(n):
+    """Records whose lag-2^12 window sums fill one scratch chunk exactly, spill one entry into
+    a second, or run through middle chunks to a partial last one; seven channels are copied
+    out in groups of three, three and one."""
+    rng = np.random.default_rng(n)
+    y = np.concatenate([_imu_like(n, 4), _imu_like(n, 5), rng.normal(size=(n, 1))], axis=1)
+    m = tau_grid(n, RATE, grid="octave")
+    assert m[-1] >= 1 << 12  # both the chunked octaves and the swept ones run
+    truth = np.stack([_avar_longdouble(y[:, c], m) for c in range(y.shape[1])], axis=1)
+    np.testing.assert_allclose(overlapping_allan_variance(y, m), truth, rtol=1e-10, atol=0)
+
+
 def test_octave_subset_matches_general_path():
     y = _imu_like(50_000, 2)
     m = np.array([2, 8, 64, 1024, 16384])  # octaves skipped in between still feed the next
