@@ -7,6 +7,7 @@ import pytest
 from test_backend import trajectory
 
 from vimu.datasets.magpie import read_magpie
+from vimu.fusion.array import UnobservableWarning
 from vimu.fusion.extrinsics import align_gt_imu
 from vimu.fusion.types import ImuSamples
 from vimu.vio.deadreckon import dead_reckon, drift_against_ground_truth
@@ -31,10 +32,9 @@ def test_magpie_drive_heading_after_60_s(magpie_dir):
     seq = read_magpie(magpie_dir / "talbot_ugv_1")
     names = ["imu1", "imu2", "imu3", "imu4", "imu5"]
     results = {}
-    for src in (
-        SingleImu.from_sequence(seq, "imu1", "calibration"),
-        VirtualImu.from_sequence(seq, names, "calibration"),
-    ):
+    with pytest.warns(UnobservableWarning, match="angular acceleration about axis"):  # nearly on a line
+        virtual = VirtualImu.from_sequence(seq, names, "calibration")
+    for src in (SingleImu.from_sequence(seq, "imu1", "calibration"), virtual):
         al = align_gt_imu(seq.ground_truth, src.samples)
         gt = seq.ground_truth.shifted(int(round(al.offset_gt_imu_s * 1e9)))
         t0 = int(src.samples.t_ns[0] + 2.0e9)  # the robot stands still for its first ~2.3 s

@@ -12,6 +12,7 @@ import pytest
 from vimu.datasets.synth.sequence import SynthConfig, synthesize
 from vimu.eval.metrics import evaluate
 from vimu.eval.trajectory import to_evo
+from vimu.fusion.array import UnobservableWarning
 from vimu.vio.config import resolve
 from vimu.vio.imu_source import VirtualImu
 from vimu.vio.pipeline import run_vio
@@ -21,7 +22,8 @@ def test_virtual_imu_vio_within_half_a_percent_of_the_path():
     seq = synthesize(SynthConfig(preset="hallway", duration_s=60.0, seed=3, camera_rate_hz=20.0)).sequence
     # `vimu run`'s defaults, as a user gets them.
     config = resolve({"dataset": {"path": "synthetic"}, "imu_source": {"virtual": ["imu1", "imu2"]}})
-    source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration")
+    with pytest.warns(UnobservableWarning, match="angular acceleration about axis"):  # a flat array
+        source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration")
     result = run_vio(seq, source, progress=False, **config.vio_kwargs())
     gt, est = to_evo(seq.ground_truth), to_evo(result.trajectory)
     m = evaluate(gt, est, label="virtual", alignment="se3").metrics
@@ -35,7 +37,8 @@ def test_virtual_imu_vio_within_half_a_percent_of_the_path():
 def test_moving_start_is_detected_from_the_images():
     """Cruising at constant speed the IMU is as quiet as at rest; the window's images are not."""
     seq = synthesize(SynthConfig(preset="hallway", duration_s=14.0, seed=1)).sequence
-    source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3"], "calibration")
+    with pytest.warns(UnobservableWarning, match="angular acceleration about axis"):  # a flat array
+        source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3"], "calibration")
     with pytest.warns(UserWarning, match="moves during initialization"):
         result = run_vio(seq, source, start_s=6.0, duration_s=3.0, progress=False)
     assert not result.init["stationary"] and result.init["window_image_flow_px"] > 10.0

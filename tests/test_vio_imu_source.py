@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vimu.errors import VimuError
+from vimu.fusion.array import UnobservableWarning
 from vimu.fusion.sequence import Sequence
 from vimu.fusion.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.vio.imu_source import SingleImu, VirtualImu
@@ -51,7 +52,8 @@ def test_allan_falls_back_to_calibration_without_a_static_segment():
 
 def test_virtual_source_frame_noise_and_camera_extrinsic():
     seq = _static_sequence(5.0)
-    v = VirtualImu.from_sequence(seq, ["imu1", "imu2"], "calibration")
+    with pytest.warns(UnobservableWarning, match=r"about axis \[\+1\.000, \+0\.000, \+0\.000\]"):
+        v = VirtualImu.from_sequence(seq, ["imu1", "imu2"], "calibration")  # two IMUs on the x axis
     assert v.frame == "virtual" and v.samples.frame == "virtual"
     np.testing.assert_allclose(v.p_body_src, [0.05, 0, 0], atol=1e-12)  # centroid
     # Two equal gyros: the fused white noise is 1/√2 of one.
