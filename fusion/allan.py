@@ -559,7 +559,7 @@ def overlapping_allan_variance(
     m = np.asarray(m, dtype=np.int64)
     terms = n + 1 - 2 * m
     octave = bool(np.all((m & (m - 1)) == 0))
-    buf = _aligned(n + 1, offset=1, rows=min(_GROUP, k))  # row[1:] on a cache line
+    buf = np.atleast_2d(_aligned(n + 1, offset=1, rows=min(_GROUP, k)))  # row[1:] on a cache line
 
     def channel_sums(c: int, x: np.ndarray) -> np.ndarray:
         with np.errstate(invalid="ignore", over="ignore"):
@@ -584,7 +584,7 @@ def overlapping_allan_variance(
 
     sums = []
     for c0 in range(0, k, _GROUP):
-        rows = buf.reshape(-1, buf.shape[-1])[: min(_GROUP, k - c0)]
+        rows = buf[: min(_GROUP, k - c0)]
         _gather(y[:, c0 : c0 + rows.shape[0]], rows)
         sums += [channel_sums(c0 + r, x) for r, x in enumerate(rows)]
     return np.stack(sums, axis=1) / (2.0 * m[:, None] ** 2 * terms[:, None])
