@@ -529,14 +529,14 @@ def _to_phase(x: np.ndarray) -> None:
         np.cumsum(col, out=col)
 
 
-def _aligned(size: int, offset: int = 0, rows: int = 1) -> np.ndarray:
-    """An empty float64 array of ``size`` (``rows`` > 1: of shape (rows, size)) whose element
+def _aligned(size: int, offset: int = 0, rows: int | None = None) -> np.ndarray:
+    """An empty float64 array of ``size`` (with ``rows``: of shape (rows, size)) whose element
     ``offset`` (of each row) starts a 64-byte cache line."""
     stride = -(-size // _ALIGN) * _ALIGN
-    raw = np.empty(rows * stride + _ALIGN)
+    raw = np.empty((rows or 1) * stride + _ALIGN)
     start = (-(raw.ctypes.data // 8) - offset) % _ALIGN
-    out = raw[start : start + rows * stride].reshape(rows, stride)[:, :size]
-    return out if rows > 1 else out[0]
+    out = raw[start : start + (rows or 1) * stride].reshape(-1, stride)[:, :size]
+    return out if rows else out[0]
 
 
 def overlapping_allan_variance(
@@ -559,7 +559,7 @@ def overlapping_allan_variance(
     m = np.asarray(m, dtype=np.int64)
     terms = n + 1 - 2 * m
     octave = bool(np.all((m & (m - 1)) == 0))
-    buf = np.atleast_2d(_aligned(n + 1, offset=1, rows=min(_GROUP, k)))  # row[1:] on a cache line
+    buf = _aligned(n + 1, offset=1, rows=min(_GROUP, k))  # row[1:] on a cache line
 
     def channel_sums(c: int, x: np.ndarray) -> np.ndarray:
         with np.errstate(invalid="ignore", over="ignore"):
