@@ -22,8 +22,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from rigid import random_calibs  # noqa: E402
 
+from vimu.core.types import ImuSamples  # noqa: E402
 from vimu.fusion.array import build_array  # noqa: E402
-from vimu.fusion.types import ImuSamples  # noqa: E402
 from vimu.fusion.virtual import FusionConfig, fuse_stacked, virtual_imu  # noqa: E402
 
 

@@ -5,7 +5,7 @@ Subpackages: ``vimu.fusion`` (virtual IMU, noise, simulation; pure numpy/scipy),
 ``vimu.eval`` (alignment, metrics, reports). The ``vimu`` command sits on top.
 """
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 __version__ = "0.1.0"
 __all__ = ["VimuError", "__version__"]

@@ -8,7 +8,7 @@ import sys
 import warnings
 
 from vimu import __version__
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 # Subcommand modules in vimu.commands, in the order `vimu --help` lists them.
 COMMANDS: tuple[str, ...] = (

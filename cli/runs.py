@@ -14,9 +14,9 @@ import json
 from os import PathLike
 from pathlib import Path
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import Sequence
 from vimu.datasets.tum import write_tum
-from vimu.errors import VimuError
-from vimu.fusion.sequence import Sequence
 from vimu.vio.config import RunConfig, dump
 from vimu.vio.imu_source import ImuSource, SingleImu, VirtualImu
 from vimu.vio.pipeline import RunResult, run_dead_reckoning, run_vio

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from vimu.errors import VimuError
-from vimu.fusion.sequence import CameraModel
-from vimu.yamlfile import read_yaml_mapping
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraModel
+from vimu.core.yamlfile import read_yaml_mapping
 
 _MODELS = {
     "radtan": "radtan",

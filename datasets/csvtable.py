@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 
 class _CellError(ValueError):

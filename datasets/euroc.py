@@ -33,12 +33,12 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
+from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.datasets.camchain import distortion_model_name, homogeneous, split_homogeneous
 from vimu.datasets.imu_csv import read_imu_csv
 from vimu.datasets.tum import read_tum, write_tum
-from vimu.errors import VimuError
-from vimu.fusion.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
-from vimu.fusion.types import ImuCalibration, ImuSamples, NoiseDensities
 
 IMU_HEADER = (
     "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from vimu.core.types import ImuSamples
 from vimu.datasets.csvtable import read_table
 from vimu.fusion.timealign import clean_stamps
-from vimu.fusion.types import ImuSamples
 
 COLUMNS = ("t", "gx", "gy", "gz", "ax", "ay", "az")
 _EUROC = {

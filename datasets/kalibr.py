@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from vimu.errors import VimuError
-from vimu.fusion.types import ImuCalibration, NoiseDensities
-from vimu.yamlfile import read_yaml_mapping
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuCalibration, NoiseDensities
+from vimu.core.yamlfile import read_yaml_mapping
 
 _NOISE_KEYS = {
     "gyro_white": "gyroscope_noise_density",

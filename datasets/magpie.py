@@ -17,12 +17,12 @@ import re
 from os import PathLike
 from pathlib import Path
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import Sequence
 from vimu.datasets.imu_csv import read_imu_csv
 from vimu.datasets.kalibr import read_imu_chain
 from vimu.datasets.tango import AREA_FILE, START_FILE, read_tango
 from vimu.datasets.tum import read_tum
-from vimu.errors import VimuError
-from vimu.fusion.sequence import Sequence
 
 CHAIN_FILE = "kalibr_imu_chain.yaml"
 _IMU_FILE = re.compile(r"imu(\d+)\.csv")

@@ -15,10 +15,10 @@ from __future__ import annotations
 from os import PathLike
 from pathlib import Path
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
+from vimu.core.types import NoiseDensities
+from vimu.core.yamlfile import read_yaml_mapping
 from vimu.fusion.noise_fit import ImuNoise
-from vimu.fusion.types import NoiseDensities
-from vimu.yamlfile import read_yaml_mapping
 
 _KEYS = {
     "accelerometer_noise_density": "accel_white",

@@ -44,12 +44,12 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
+from vimu.core.types import ImuCalibration, ImuSamples
 from vimu.datasets.camchain import CamchainEntry, distortion_model_name
 from vimu.datasets.tango import compose_area_device
-from vimu.errors import VimuError
-from vimu.fusion.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
 from vimu.fusion.timealign import cleaned
-from vimu.fusion.types import ImuCalibration, ImuSamples
 
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory, compose_fixed
 from vimu.datasets.csvtable import read_table
-from vimu.errors import VimuError
-from vimu.fusion.sequence import PoseTrajectory, compose_fixed
 
 COLUMNS = ("t", "px", "py", "pz", "rx", "ry", "rz", "rw")
 START_FILE = "tango_start.csv"

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vimu.errors import VimuError
-from vimu.fusion.sequence import PoseTrajectory
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory
 
 _COLUMNS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 _STAMP = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")

@@ -17,7 +17,7 @@ import numpy as np
 from evo.core import geometry, lie_algebra
 from evo.core.trajectory import PoseTrajectory3D
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 
 class Alignment(str, Enum):

@@ -24,8 +24,8 @@ from pathlib import Path
 import yaml
 from evo.core.trajectory import PoseTrajectory3D
 
+from vimu.core.errors import VimuError
 from vimu.datasets import tum
-from vimu.errors import VimuError
 from vimu.eval.trajectory import to_evo
 
 TRAJECTORY_FILE = "trajectory.tum"

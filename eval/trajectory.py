@@ -16,8 +16,8 @@ import numpy as np
 from evo.core import sync
 from evo.core.trajectory import PoseTrajectory3D
 
-from vimu.errors import VimuError
-from vimu.fusion.sequence import PoseTrajectory
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory
 
 # Fewest associated poses an evaluation accepts: below this, Umeyama and statistics are noise.
 MIN_MATCHES = 10

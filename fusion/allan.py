@@ -29,7 +29,7 @@ from typing import Literal
 import numpy as np
 from scipy import stats
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.fusion.edf import edf_greenhall
 
 ONE_SIGMA = 0.6826894921370859  # erf(1/√2): the default ±1σ confidence level

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vimu.errors import VimuError
-from vimu.fusion.types import ImuCalibration
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuCalibration
 
 DEFAULT_RANK_TOL = 0.05
 CENTROID = "centroid"

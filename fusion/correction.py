@@ -17,10 +17,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vimu.errors import VimuError
-from vimu.fusion.types import ImuCalibration, ImuSamples
-
-GRAVITY = 9.81  # m/s², magnitude of the specific force at rest (CONVENTIONS: MakeSharedU(9.81))
+from vimu.core.constants import GRAVITY
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuCalibration, ImuSamples
 
 
 def correct(samples: ImuSamples, calib: ImuCalibration) -> ImuSamples:

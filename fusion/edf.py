@@ -37,7 +37,7 @@ from typing import Literal
 
 import numpy as np
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 J_MAX = 100  # Greenhall's cap on the number of lag terms summed exactly
 ALPHAS = (2, 1, 0, -1, -2)

@@ -32,10 +32,10 @@ import numpy as np
 from scipy.signal import correlate, correlation_lags
 from scipy.spatial.transform import Rotation
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory
+from vimu.core.types import ImuSamples
 from vimu.fusion.kinematics import angular_velocity_body, lowpass, resample_linear, uniform_grid
-from vimu.fusion.sequence import PoseTrajectory
-from vimu.fusion.types import ImuSamples
 
 # Epochs where the ground truth turns faster than this count as "turning" (speed ratio, residual
 # angle); if they add up to less than a second, the fastest 10 % of epochs are used instead.

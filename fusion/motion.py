@@ -37,10 +37,8 @@ import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.spatial.transform import Rotation
 
-from vimu.errors import VimuError
-
-#: Gravity in the world frame (Z up), m/s². At rest an accelerometer reads −g = +9.81 up.
-GRAVITY_WORLD = np.array([0.0, 0.0, -9.81])
+from vimu.core.constants import GRAVITY_WORLD
+from vimu.core.errors import VimuError
 
 
 @dataclass(frozen=True)

@@ -38,10 +38,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import optimize, stats
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
+from vimu.core.types import NoiseDensities
 from vimu.fusion.allan import AllanResult, chi2_interval
 from vimu.fusion.edf import edf_greenhall
-from vimu.fusion.types import NoiseDensities
 
 TERMS: tuple[str, ...] = ("quantization", "white", "bias_instability", "random_walk", "ramp")
 DEFAULT_TERMS: tuple[str, ...] = ("white", "bias_instability", "random_walk")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.fusion.array import FusionMaps, ImuArray
 from vimu.fusion.noise_fit import ACCEL_CHANNELS, GYRO_CHANNELS, NoiseFit
 

@@ -34,11 +34,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from vimu.errors import VimuError
-from vimu.fusion.types import ImuCalibration, NoiseDensities
+from vimu.core.constants import STANDARD_GRAVITY
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuCalibration, NoiseDensities
 
 _DEG = np.pi / 180.0
-_G = 9.80665  # standard gravity, for datasheet values given in g
+_G = STANDARD_GRAVITY  # datasheet values given in g
 
 #: ADEV peak of a first-order Gauss–Markov process is 0.6174·σ (at τ ≈ 1.89 T_c); a GM process
 #: standing in for bias instability B gets σ = 0.664·B / 0.6174 so its peak sits on B's floor.

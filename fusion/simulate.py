@@ -51,11 +51,12 @@ from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from vimu.errors import VimuError
-from vimu.fusion.motion import GRAVITY_WORLD, KinematicState, Motion, skew
+from vimu.core.constants import GRAVITY_WORLD
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory
+from vimu.core.types import ImuCalibration, ImuSamples
+from vimu.fusion.motion import KinematicState, Motion, skew
 from vimu.fusion.presets import ImuPreset, SensorNoise, get_preset, magpie_calibrations
-from vimu.fusion.sequence import PoseTrajectory
-from vimu.fusion.types import ImuCalibration, ImuSamples
 
 #: Layout names :func:`layout` knows (a file layout is read by the CLI / datasets).
 LAYOUTS = ("axes", "cube", "magpie")
@@ -418,5 +419,5 @@ def _imu_clock(timing: Timing, start_ns: int, n: int, rate_hz: float, rng: np.ra
 
 
 def to_pose_trajectory(state: KinematicState) -> PoseTrajectory:
-    """``truth`` as a :class:`vimu.fusion.sequence.PoseTrajectory` (world ← body), e.g. for TUM."""
+    """``truth`` as a :class:`vimu.core.sequence.PoseTrajectory` (world ← body), e.g. for TUM."""
     return PoseTrajectory(state.t_ns, state.p_world_body, state.quat_world_body_xyzw(), "world", "body")

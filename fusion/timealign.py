@@ -16,8 +16,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vimu.errors import VimuError
-from vimu.fusion.types import ImuSamples, StampCleaning
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuSamples, StampCleaning
 
 DEFAULT_MAX_BACKSTEP_PERIODS = 5.0
 DEFAULT_MAX_GAP_PERIODS = 3.0

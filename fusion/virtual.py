@@ -24,9 +24,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.optimize import nnls
 
-from vimu.errors import VimuError
+from vimu.core.constants import GRAVITY
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuCalibration, ImuSamples, StampCleaning
 from vimu.fusion.array import CENTROID, DEFAULT_RANK_TOL, FusionMaps, ImuArray, build_array, quadratic_rates
-from vimu.fusion.correction import GRAVITY, StaticWindow, correct, detect_static_window, static_biases
+from vimu.fusion.correction import StaticWindow, correct, detect_static_window, static_biases
 from vimu.fusion.timealign import (
     DEFAULT_MAX_GAP_PERIODS,
     cleaned,
@@ -35,7 +37,6 @@ from vimu.fusion.timealign import (
     shift_clock,
     uniform_clock,
 )
-from vimu.fusion.types import ImuCalibration, ImuSamples, StampCleaning
 
 RESIDUAL_HIGHPASS_S = 1.0  # residual detrending window: removes bias and slow calibration errors
 RESIDUAL_MAX_EPOCHS = 2**18  # noise is estimated from the first epochs with every IMU, at most this many

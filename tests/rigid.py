@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vimu.fusion.types import ImuCalibration
+from vimu.core.types import ImuCalibration
 
 
 def random_calibs(

@@ -7,11 +7,11 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory
+from vimu.core.types import ImuSamples
 from vimu.datasets.imu_csv import read_imu_csv, write_imu_csv
-from vimu.errors import VimuError
 from vimu.fusion.extrinsics import align_gt_imu
-from vimu.fusion.sequence import PoseTrajectory
-from vimu.fusion.types import ImuSamples
 from vimu.main import main
 
 # README: the rotation from the Tango device to imu1, (x, y, z, w).

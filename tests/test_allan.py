@@ -6,7 +6,7 @@ import allantools
 import numpy as np
 import pytest
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.fusion.allan import (
     ONE_SIGMA,
     allan_deviation,

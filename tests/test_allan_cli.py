@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vimu.core.types import ImuSamples
 from vimu.datasets.imu_csv import write_imu_csv
 from vimu.datasets.noise_yaml import read_kalibr_imu_yaml
 from vimu.fusion.motion import Static
 from vimu.fusion.presets import get_preset
 from vimu.fusion.simulate import simulate_array
-from vimu.fusion.types import ImuSamples
 from vimu.main import main
 
 RATE = 100.0

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vimu.fusion.types import ImuSamples, NoiseDensities
+from vimu.core.types import ImuSamples, NoiseDensities
 from vimu.vio.backend import BackendParams, KeyframeState, VioBackend, imu_intervals
 
 G = 9.81

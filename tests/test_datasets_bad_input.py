@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from test_datasets_roundtrip import TOPICS, synthetic_sequence
 
+from vimu.core.errors import VimuError
 from vimu.datasets.euroc import read_euroc, write_asl
 from vimu.datasets.rosbag import CameraTopics, TopicMap, decode_image, read_bag, write_bag
 from vimu.datasets.tango import read_tango_csv
-from vimu.errors import VimuError
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraModel
 from vimu.datasets.camchain import CamchainEntry, read_camchain, write_camchain
-from vimu.errors import VimuError
-from vimu.fusion.sequence import CameraModel
 
 # A Kalibr-style entry: camera looking along body +x (optical z = body x), 3 cm ahead of the IMU.
 T_CAM_IMU = [[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, -0.03], [0.0, 0.0, 0.0, 1.0]]

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
+from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.datasets.euroc import read_euroc, write_asl
 from vimu.datasets.rosbag import CameraTopics, TopicMap, read_bag, write_bag
-from vimu.fusion.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
-from vimu.fusion.types import ImuCalibration, ImuSamples, NoiseDensities
 
 T0 = 1_713_722_594_131_355_047  # a real-looking Unix stamp with every ns digit in use
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vimu.errors import VimuError
-from vimu.fusion.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence, compose_fixed
-from vimu.fusion.types import ImuSamples
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence, compose_fixed
+from vimu.core.types import ImuSamples
 
 
 def _traj() -> PoseTrajectory:

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from test_backend import trajectory
 
+from vimu.core.types import ImuSamples
 from vimu.datasets.magpie import read_magpie
 from vimu.fusion.array import UnobservableWarning
 from vimu.fusion.extrinsics import align_gt_imu
-from vimu.fusion.types import ImuSamples
 from vimu.vio.deadreckon import dead_reckon, drift_against_ground_truth
 from vimu.vio.imu_source import SingleImu, VirtualImu
 

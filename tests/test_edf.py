@@ -10,7 +10,7 @@ import pytest
 from allantools.ci import edf_greenhall as at_edf_greenhall
 from scipy import stats
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.fusion.edf import J_MAX, edf_greenhall
 
 N_PHASE = (1_001, 100_001, 10_000_001)  # 1e3, 1e5, 1e7 samples + 1

@@ -16,13 +16,13 @@ from evo_cli import evo
 from scipy.spatial.transform import Rotation as Rot
 
 from vimu.commands import eval as eval_command
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory
 from vimu.eval.align import Alignment, align, umeyama_posyaw
 from vimu.eval.metrics import evaluate
 from vimu.eval.report import write_report
 from vimu.eval.runs import load_runs, read_tum, run_label
 from vimu.eval.trajectory import to_evo
-from vimu.fusion.sequence import PoseTrajectory
 
 # --- synthetic trajectories ---------------------------------------------------------------
 

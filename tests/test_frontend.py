@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import yaml
 
-from vimu.errors import VimuError
-from vimu.fusion.sequence import CameraModel
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraModel
 from vimu.vio.camera import Undistorter
 from vimu.vio.frontend import FrontEnd, FrontEndParams, verify_two_view
 

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rigid import random_calibs, rigid_measurements
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.fusion.array import UnobservableWarning, build_array
 from vimu.fusion.virtual import fuse_stacked
 

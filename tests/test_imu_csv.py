@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuSamples
 from vimu.datasets.imu_csv import read_imu_csv, write_imu_csv
-from vimu.errors import VimuError
-from vimu.fusion.types import ImuSamples
 
 HEADER = "t,gx,gy,gz,ax,ay,az\n"
 

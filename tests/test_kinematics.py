@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.fusion.kinematics import angular_velocity_body, lowpass, resample_linear, uniform_grid
 
 

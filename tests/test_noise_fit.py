@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.fusion.allan import ONE_SIGMA, allan_deviation
 from vimu.fusion.noise_fit import fit_noise
 

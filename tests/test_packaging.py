@@ -9,6 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = {
     "cli": "vimu",
+    "core": "vimu.core",
     "fusion": "vimu.fusion",
     "datasets": "vimu.datasets",
     "vio": "vimu.vio",

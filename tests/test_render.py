@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraModel
 from vimu.datasets.synth.render import Renderer, distort, radtan_coefficients, undistort
 from vimu.datasets.synth.sequence import build_motion, camera_poses
 from vimu.datasets.synth.world import (
@@ -17,8 +19,6 @@ from vimu.datasets.synth.world import (
     realsense_color_camera,
     world_from_tiles,
 )
-from vimu.errors import VimuError
-from vimu.fusion.sequence import CameraModel
 
 DENSITY = 128.0
 

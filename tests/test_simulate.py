@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vimu.errors import VimuError
+from vimu.core.constants import GRAVITY_WORLD
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuCalibration
 from vimu.fusion import simulate as sim
-from vimu.fusion.motion import GRAVITY_WORLD, Static, ground_robot, hallway_loop, handheld
+from vimu.fusion.motion import Static, ground_robot, hallway_loop, handheld
 from vimu.fusion.presets import MAGPIE_ALLAN, PRESETS, SensorNoise, get_preset, magpie_calibrations
-from vimu.fusion.types import ImuCalibration
 from vimu.main import main
 
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vimu.core.errors import VimuError
 from vimu.datasets.synth.sequence import Mounted, SynthConfig, build_motion, synthesize, write_synthetic
 from vimu.datasets.synth.world import PLANE_AXES, hallway_geometry, realsense_color_camera
-from vimu.errors import VimuError
 from vimu.fusion.motion import ground_robot, hallway_loop
 from vimu.main import main
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory
 from vimu.datasets.tum import decimal_seconds_to_ns, read_tum, write_tum
-from vimu.errors import VimuError
-from vimu.fusion.sequence import PoseTrajectory
 
 
 def _traj(n: int = 50, seed: int = 0) -> PoseTrajectory:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.vio.config import dump, load, resolve
 
 BASE = {"dataset": {"path": "/data/x", "format": "asl"}, "imu_source": {"single": "imu3"}}

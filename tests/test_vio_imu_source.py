@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
+from vimu.core.sequence import Sequence
+from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.fusion.array import UnobservableWarning
-from vimu.fusion.sequence import Sequence
-from vimu.fusion.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.vio.imu_source import SingleImu, VirtualImu
 
 RATE = 200.0

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vimu.core.types import ImuSamples
 from vimu.datasets.euroc import read_euroc
-from vimu.fusion.types import ImuSamples
 from vimu.vio.deadreckon import initial_state
 
 

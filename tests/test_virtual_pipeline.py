@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from rigid import random_calibs, rigid_measurements
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuSamples
 from vimu.fusion.array import UnobservableWarning
 from vimu.fusion.correction import StaticWindow
-from vimu.fusion.types import ImuSamples
 from vimu.fusion.virtual import FusionConfig, virtual_imu
 
 RATE = 100.0

@@ -48,8 +48,9 @@ from gtsam import (
 )
 from gtsam.symbol_shorthand import B, L, V, X
 
-from vimu.errors import VimuError
-from vimu.fusion.types import ImuSamples, NoiseDensities
+from vimu.core.constants import GRAVITY
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuSamples, NoiseDensities
 
 # Bias random walks below these are floored: with a walk as small as a good MEMS part's
 # (1e-6 rad/s²/√Hz) iSAM2's Cholesky reports the window indeterminate, and an Allan fit often
@@ -107,7 +108,7 @@ class BackendParams:
     prior_vel_sigma_moving: float = 1.0
     prior_gyro_bias_sigma: float = 2e-3
     prior_accel_bias_sigma: float = 0.1
-    gravity: float = 9.81
+    gravity: float = GRAVITY
     relinearize_threshold: float = 0.01
     relinearize_skip: int = 1
 

@@ -28,14 +28,14 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 # (type, max iterations, epsilon): iterate the inverse distortion to convergence, not 5 steps.
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-12)
 
 
 class CameraLike(Protocol):
-    """What the front end needs of a camera (``vimu.fusion.sequence.CameraModel`` fits).
+    """What the front end needs of a camera (``vimu.core.sequence.CameraModel`` fits).
 
     fx, fy, cx, cy: px; width, height: px; distortion: coefficients of ``distortion_model``
     (``"radtan"`` if the object has no such attribute).

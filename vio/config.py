@@ -34,11 +34,11 @@ from typing import Any
 
 import yaml
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
+from vimu.core.yamlfile import read_yaml_mapping
 from vimu.vio.backend import BackendParams
 from vimu.vio.frontend import FrontEndParams
 from vimu.vio.imu_source import parse_noise
-from vimu.yamlfile import read_yaml_mapping
 
 FORMATS = ("asl", "magpie", "bag")
 

@@ -18,11 +18,11 @@ import gtsam
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vimu.errors import VimuError
-from vimu.fusion.sequence import PoseTrajectory
-from vimu.fusion.types import ImuSamples
+from vimu.core.constants import GRAVITY
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory
+from vimu.core.types import ImuSamples
 
-GRAVITY = 9.81  # m/s², CONVENTIONS: MakeSharedU(9.81)
 # A window counts as stationary when the means of its fifths agree within these per axis:
 # vibration (a MAV's rotors, a robot's motors) averages out, rotation and acceleration do not.
 STILL_GYRO_SPREAD = 0.02  # rad/s

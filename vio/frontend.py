@@ -6,7 +6,7 @@ Interface (what ``vio/backend.py`` consumes)
 
     from vimu.vio.frontend import FrontEnd, FrontEndParams, FrameObservations
 
-    fe = FrontEnd(camera, FrontEndParams())      # camera: vimu.fusion.sequence.CameraModel or any
+    fe = FrontEnd(camera, FrontEndParams())      # camera: vimu.core.sequence.CameraModel or any
                                                  # object with fx, fy, cx, cy, width, height,
                                                  # distortion[, distortion_model]
     K = fe.K_undistorted                         # PinholeIntrinsics(fx, fy, cx, cy), no distortion
@@ -99,7 +99,7 @@ from dataclasses import dataclass, field, fields
 import cv2
 import numpy as np
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.vio.camera import CameraLike, PinholeIntrinsics, Undistorter
 
 
@@ -299,7 +299,7 @@ def sampson_distance(F: np.ndarray, uv0: np.ndarray, uv1: np.ndarray) -> np.ndar
 class FrontEnd:
     """Tracks features over a monocular image stream; one ``process`` call per frame, in time order.
 
-    camera: intrinsics and distortion (``vimu.fusion.sequence.CameraModel`` or duck-typed).
+    camera: intrinsics and distortion (``vimu.core.sequence.CameraModel`` or duck-typed).
     params: ``FrontEndParams`` (defaults if omitted).
     """
 

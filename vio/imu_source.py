@@ -27,14 +27,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
+from vimu.core.sequence import Sequence
+from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.fusion.allan import allan_from_stamps
 from vimu.fusion.correction import correct, detect_static_window
 from vimu.fusion.noise_fit import fit_all, imu_noise
 from vimu.fusion.presets import get_preset
-from vimu.fusion.sequence import Sequence
 from vimu.fusion.timealign import cleaned, shift_clock
-from vimu.fusion.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.fusion.virtual import FusionConfig, virtual_imu
 
 # An Allan fit of white noise needs τ up to a tenth of the record over several octaves.

@@ -29,8 +29,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from vimu.errors import VimuError
-from vimu.fusion.sequence import PoseTrajectory, Sequence
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory, Sequence
 from vimu.vio.backend import BackendParams, InitialPrior, KeyframeState, VioBackend
 from vimu.vio.deadreckon import InitialState, dead_reckon, initial_state
 from vimu.vio.frontend import FrameObservations, FrontEnd, FrontEndParams

@@ -62,7 +62,8 @@ from scipy.optimize import brentq
 from scipy.sparse import csr_array
 from scipy.spatial.transform import Rotation
 
-from vimu.fusion.types import ImuSamples, NoiseDensities
+from vimu.core.constants import GRAVITY
+from vimu.core.types import ImuSamples, NoiseDensities
 from vimu.vio.backend import imu_intervals, pose3
 from vimu.vio.frontend import FrameObservations
 
@@ -221,7 +222,7 @@ def align(
     R_src_cam: np.ndarray,
     p_src_cam: np.ndarray,
     params: AlignmentParams | None = None,
-    gravity: float = 9.81,
+    gravity: float = GRAVITY,
 ) -> Alignment:
     """Align the window ``frames`` (front-end output, time order) with ``imu`` (frame ``src``).
 

@@ -8,13 +8,13 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import PoseTrajectory
 from vimu.datasets.euroc import read_euroc_groundtruth
 from vimu.datasets.imu_csv import read_imu_csv
 from vimu.datasets.tango import AREA_FILE, START_FILE, read_tango, read_tango_csv
 from vimu.datasets.tum import read_tum
-from vimu.errors import VimuError
 from vimu.fusion.extrinsics import GtImuAlignment, align_gt_imu
-from vimu.fusion.sequence import PoseTrajectory
 
 
 def register(sub) -> None:

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vimu.core.errors import VimuError
 from vimu.datasets.imu_csv import read_imu_csv
 from vimu.datasets.kalibr import read_imu_chain
 from vimu.datasets.noise_yaml import write_kalibr_imu_yaml
-from vimu.errors import VimuError
 from vimu.eval.allan_plot import plot_allan
 from vimu.fusion.allan import DEFAULT_JITTER_TOLERANCE, ONE_SIGMA, allan_deviation, uniform_record
 from vimu.fusion.array import build_array

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vimu.core.errors import VimuError
 from vimu.datasets.kalibr import read_imu_chain
-from vimu.errors import VimuError
 from vimu.fusion.array import DEFAULT_RANK_TOL, build_array
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import yaml
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 DEMO_IMUS = ["imu1", "imu2", "imu3", "imu4", "imu5"]
 DEMO_SINGLE = "imu3"  # the middle of the column: the fairest single IMU

@@ -7,7 +7,7 @@ import shlex
 
 from tqdm import tqdm
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 
 def _deltas(text: str) -> list[float]:

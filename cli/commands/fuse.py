@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from vimu.core.errors import VimuError
 from vimu.datasets.imu_csv import read_imu_csv, write_imu_csv
 from vimu.datasets.kalibr import read_imu_chain
-from vimu.errors import VimuError
 from vimu.fusion.array import DEFAULT_RANK_TOL
 from vimu.fusion.timealign import DEFAULT_MAX_GAP_PERIODS
 from vimu.fusion.virtual import FusionConfig, FusionSummary, virtual_imu

@@ -16,14 +16,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from vimu.core.constants import GRAVITY_WORLD
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuCalibration
 from vimu.datasets.imu_csv import write_imu_csv
 from vimu.datasets.kalibr import read_imu_chain, write_imu_chain
 from vimu.datasets.tum import write_tum
-from vimu.errors import VimuError
 from vimu.fusion import simulate as sim
 from vimu.fusion.motion import ConstantTwist, Motion, Static, ground_robot, hallway_loop, handheld
 from vimu.fusion.presets import PRESETS, get_preset
-from vimu.fusion.types import ImuCalibration
 
 # A Unix-like epoch (2023-11-14) so stamps look like a recording's and stress float conversions.
 DEFAULT_START_NS = 1_700_000_000_000_000_000
@@ -228,7 +229,7 @@ def run(args) -> int:
             "stamp_jitter_s": timing.stamp_jitter_s,
         },
         "start_ns": args.start_ns,
-        "gravity_world_m_s2": [0.0, 0.0, -9.81],
+        "gravity_world_m_s2": GRAVITY_WORLD.tolist(),
         "files": {
             "imus": [f"{n}.csv" for n in result.imus],
             "calibration": "kalibr_imu_chain.yaml",

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 from vimu.eval.scaling_plot import plot_scaling, table_csv, table_markdown
 from vimu.fusion.noise_predict import QUANTITIES, compare_rows, scaling_study
 

@@ -8,9 +8,9 @@ exact ground truth in TUM), Kalibr ``kalibr_imu_chain.yaml`` and ``camchain.yaml
 
 from __future__ import annotations
 
+from vimu.core.errors import VimuError
 from vimu.datasets.synth.semi import semi_synthetic
 from vimu.datasets.synth.sequence import PRESETS, SynthConfig, write_folder, write_synthetic
-from vimu.errors import VimuError
 from vimu.fusion.presets import PRESETS as IMU_PRESETS
 
 

@@ -16,9 +16,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraModel
 from vimu.datasets.synth.world import PLANE_AXES, World
-from vimu.errors import VimuError
-from vimu.fusion.sequence import CameraModel
 
 NEAR = 0.02  # m: surfaces closer than this to the camera centre are not drawn
 

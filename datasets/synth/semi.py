@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraStream, Sequence
 from vimu.datasets.synth.render import Renderer
 from vimu.datasets.synth.sequence import RenderedFrames, Synthetic
 from vimu.datasets.synth.world import ROBOT_HEIGHT, realsense_color_camera, room_world
-from vimu.errors import VimuError
 from vimu.fusion.correction import correct, detect_static_window
 from vimu.fusion.extrinsics import align_gt_imu
-from vimu.fusion.sequence import CameraStream, Sequence
 
 
 def semi_synthetic(

@@ -29,6 +29,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from vimu.core.errors import VimuError
+from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
+from vimu.core.types import ImuCalibration
 from vimu.datasets.synth.render import Renderer
 from vimu.datasets.synth.world import (
     R_BASE_BODY,
@@ -40,12 +43,9 @@ from vimu.datasets.synth.world import (
     handheld_waypoints,
     realsense_color_camera,
 )
-from vimu.errors import VimuError
 from vimu.fusion.motion import KinematicState, Motion, ground_robot, handheld
 from vimu.fusion.presets import ImuPreset, SensorNoise, get_preset, magpie_calibrations
-from vimu.fusion.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
 from vimu.fusion.simulate import Timing, simulate_array
-from vimu.fusion.types import ImuCalibration
 
 PRESETS = ("hallway", "handheld")
 #: Recording clock origin: 2024-04-21 00:00:00 UTC (the MagPIE drives' day), int64 ns.

@@ -19,8 +19,8 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vimu.core.sequence import CameraModel
 from vimu.fusion.motion import hallway_loop
-from vimu.fusion.sequence import CameraModel
 
 # In-plane axes (u, v) for a rectangle whose normal is along axis 0, 1 or 2 (x, y, z).
 PLANE_AXES: tuple[tuple[int, int], ...] = ((1, 2), (0, 2), (0, 1))

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 
 @dataclass(frozen=True)

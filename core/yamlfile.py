@@ -8,7 +8,7 @@ from pathlib import Path
 
 import yaml
 
-from vimu.errors import VimuError
+from vimu.core.errors import VimuError
 
 
 def read_yaml_mapping(path: str | PathLike, what: str) -> Mapping:

@@ -17,8 +17,8 @@ from typing import Any, Protocol
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from vimu.errors import VimuError
-from vimu.fusion.types import ImuCalibration, ImuSamples
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuCalibration, ImuSamples
 
 # A quaternion whose norm is this far from 1 is a corrupt value, not rounding in a file.
 _QUAT_NORM_TOL = 1e-2
