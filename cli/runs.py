@@ -1,74 +1,78 @@
-"""Glue between a run configuration and the library: load the dataset, build the IMU source,
-run VIO or dead reckoning, write the run folder. Lives in the CLI layer because ``vimu.vio``
-must not import ``vimu.datasets``.
+"""The run folder: the one module that writes, reads and labels a run.
 
 A run folder holds ``trajectory.tum`` (body poses in the VIO world frame, since ground truth
 is of the body), ``trajectory_src.tum`` (the IMU source's own frame), ``timing.json``
-(per-module seconds, real-time factor), ``run.json`` (IMU source, noise model, back-end
-counters, initialization) and ``config.resolved.yaml``.
+(per-module seconds, real-time factor), ``run.json`` (label, IMU source, noise model, back-end
+counters, initialization) and ``config.resolved.yaml`` (the configuration after defaults and
+overrides: ``vimu run`` on it repeats the run).
+
+A run's label is, in order: the configuration's ``name``; its IMU source's label
+(:func:`vimu.vio.imu_source.source_label`: ``imu3``, ``virtual(imu1+imu2)``); the folder name.
+
+:func:`run_configuration` is what ``vimu run`` does: dataset → IMU source → VIO (or IMU-only
+dead reckoning) → run folder. It sits above ``vimu.vio`` and ``vimu.datasets`` because
+``vimu.vio`` must not import ``vimu.datasets``.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+import yaml
 
 from vimu.core.errors import VimuError
-from vimu.core.sequence import Sequence
-from vimu.datasets.tum import write_tum
-from vimu.vio.config import RunConfig, dump
-from vimu.vio.imu_source import ImuSource, SingleImu, VirtualImu
-from vimu.vio.pipeline import RunResult, run_dead_reckoning, run_vio
+from vimu.core.sequence import PoseTrajectory, Sequence
+from vimu.datasets import tum
+from vimu.vio.imu_source import ImuSource, source_label
+
+if TYPE_CHECKING:
+    from vimu.vio.config import RunConfig
+    from vimu.vio.pipeline import RunResult
+
+TRAJECTORY_FILE = "trajectory.tum"
+TRAJECTORY_SRC_FILE = "trajectory_src.tum"
+TIMING_FILE = "timing.json"
+RUN_FILE = "run.json"
+CONFIG_FILE = "config.resolved.yaml"
+TRAJECTORY_FRAME = "body in world (gravity-aligned, Z up; IMU source starts at the origin, yaw 0)"
 
 
-def _imu_chain(config: RunConfig) -> Path | None:
-    """``dataset.imu_chain``, else ``kalibr_imu_chain.yaml`` in (or beside) the dataset, else None."""
-    if config.imu_chain is not None:
-        if not config.imu_chain.is_file():
-            raise VimuError("file not found", source=config.imu_chain, field="dataset.imu_chain")
-        return config.imu_chain
-    path = config.dataset_path
-    for folder in (path, path.parent) if path.is_dir() else (path.parent,):
-        if (folder / "kalibr_imu_chain.yaml").is_file():
-            return folder / "kalibr_imu_chain.yaml"
-    return None
+def label(config: object) -> str | None:
+    """The label a run configuration mapping gives its run: ``name``, else the IMU source's."""
+    if not isinstance(config, dict):
+        return None
+    name = config.get("name")
+    if isinstance(name, str) and name.strip():
+        return name.strip()
+    return source_label(config.get("imu_source"))
+
+
+# --- running ---------------------------------------------------------------------------------
 
 
 def load_sequence(config: RunConfig, *, progress: bool = True) -> Sequence:
     """Read the configured dataset (``asl`` folder, ``magpie`` drive or ROS ``bag``)."""
-    from vimu.datasets.kalibr import read_imu_chain
+    from vimu.datasets.load import load_dataset
 
-    path, fmt = config.dataset_path, config.dataset_format
-    if not path.exists():
-        raise VimuError("dataset not found", source=path, field="dataset.path")
-    chain = _imu_chain(config)
-    if fmt == "magpie":
-        from vimu.datasets.magpie import read_magpie
-
-        return read_magpie(path, imu_chain=chain)
-    calibrations = read_imu_chain(chain) if chain is not None else None
-    if fmt == "asl":
-        from vimu.datasets.euroc import read_euroc
-
-        seq = read_euroc(path)
-        if calibrations:
-            # An ASL folder's sensor.yaml has no intrinsics; the Kalibr chain does.
-            seq.calibrations.update(calibrations)
-        return seq
-    from vimu.datasets.rosbag import read_bag
-
-    return read_bag(path, calibrations=calibrations, progress=progress)
+    return load_dataset(
+        config.dataset_path, config.dataset_format, imu_chain=config.imu_chain, progress=progress
+    )
 
 
 def build_source(seq: Sequence, config: RunConfig) -> ImuSource:
-    if config.source_kind == "single":
-        return SingleImu.from_sequence(seq, config.source_imus[0], config.noise)
-    return VirtualImu.from_sequence(seq, config.source_imus, config.noise)
+    """The configured IMU source (``imu_source:`` through the registry) over ``seq``."""
+    return config.source.build(seq, config.noise)
 
 
 def execute(seq: Sequence, source: ImuSource, config: RunConfig, *, progress: bool = True) -> RunResult:
     """VIO when the configured camera exists, else IMU-only dead reckoning."""
+    from vimu.vio.pipeline import run_dead_reckoning, run_vio
+
     if config.camera in seq.cameras:
         return run_vio(seq, source, config.camera, progress=progress, **config.vio_kwargs())
     start = seq.time_span_ns()[0]
@@ -76,20 +80,123 @@ def execute(seq: Sequence, source: ImuSource, config: RunConfig, *, progress: bo
     return run_dead_reckoning(start, source, **common)
 
 
-def write_run(out: str | PathLike, config: RunConfig, source: ImuSource, result: RunResult) -> Path:
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_tum(out / "trajectory.tum", result.trajectory)
-    write_tum(out / "trajectory_src.tum", result.trajectory_src)
-    (out / "timing.json").write_text(json.dumps(result.timing, indent=2))
-    run = {
+def run_record(config: RunConfig, source: ImuSource, result: RunResult) -> dict:
+    """The content of ``run.json``: what ran, on which source, and the result's counters."""
+    return {
         "mode": result.mode,
         "label": config.label,
-        "trajectory_frame": "body in world (gravity-aligned, Z up; IMU source starts at the origin, yaw 0)",
+        "trajectory_frame": TRAJECTORY_FRAME,
         "imu_source": source.summary(),
         "initialization": result.init,
         "stats": result.stats,
     }
-    (out / "run.json").write_text(json.dumps(run, indent=2, default=str))
-    dump(config, out / "config.resolved.yaml")
+
+
+def write_run(out: str | PathLike, config: RunConfig, source: ImuSource, result: RunResult) -> Path:
+    """Write the run folder ``out`` (see the module docstring); returns it."""
+    from vimu.vio.config import dump
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tum.write_tum(out / TRAJECTORY_FILE, result.trajectory)
+    tum.write_tum(out / TRAJECTORY_SRC_FILE, result.trajectory_src)
+    (out / TIMING_FILE).write_text(json.dumps(result.timing, indent=2))
+    (out / RUN_FILE).write_text(json.dumps(run_record(config, source, result), indent=2, default=str))
+    dump(config, out / CONFIG_FILE)
     return out
+
+
+@dataclass
+class Executed:
+    """One configuration run: its source, result and folder."""
+
+    source: ImuSource
+    result: RunResult
+    directory: Path
+
+
+def run_configuration(
+    config: RunConfig,
+    out: str | PathLike,
+    *,
+    seq: Sequence | None = None,
+    progress: bool = True,
+    on_source: Callable[[ImuSource], object] | None = None,
+) -> Executed:
+    """Dataset (or the already loaded ``seq``) → IMU source → VIO or dead reckoning → run folder
+    ``out``. ``on_source`` is called with the built source before the (long) run starts."""
+    seq = seq if seq is not None else load_sequence(config, progress=progress)
+    source = build_source(seq, config)
+    if on_source is not None:
+        on_source(source)
+    result = execute(seq, source, config, progress=progress)
+    return Executed(source, result, write_run(out, config, source, result))
+
+
+# --- reading ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """A run folder read back: its label, trajectory file and what else it holds (empty when absent)."""
+
+    directory: Path
+    label: str
+    trajectory_path: Path
+    run: dict = field(default_factory=dict)
+    config: dict = field(default_factory=dict)
+    timing: dict = field(default_factory=dict)
+
+    def trajectory(self) -> PoseTrajectory:
+        return tum.read_tum(self.trajectory_path)
+
+
+def _json(path: Path) -> dict:
+    if not path.is_file():
+        return {}
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise VimuError(f"not valid JSON: {err}", source=path) from err
+    return doc if isinstance(doc, dict) else {}
+
+
+def _config(path: Path) -> dict:
+    if not path.is_file():
+        return {}
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise VimuError(f"not valid YAML: {err}", source=path) from err
+    return doc if isinstance(doc, dict) else {}
+
+
+def run_label(run_dir: str | PathLike) -> str:
+    """The label of a run folder (see the module docstring)."""
+    run_dir = Path(run_dir)
+    return label(_config(run_dir / CONFIG_FILE)) or run_dir.resolve().name
+
+
+def read_run(run: str | PathLike) -> RunFolder:
+    """A run folder, or a TUM file standing for its run (labelled by its stem unless it is a
+    folder's ``trajectory.tum``). Raises :class:`VimuError` naming a missing folder or file."""
+    run = Path(run)
+    if run.is_file():
+        folder, path = run.parent, run
+    elif not run.is_dir():
+        raise VimuError("run folder not found", source=run)
+    else:
+        folder, path = run, run / TRAJECTORY_FILE
+        if not path.is_file():
+            raise VimuError(f"run folder has no {TRAJECTORY_FILE}", source=path)
+    if path.name != TRAJECTORY_FILE:
+        return RunFolder(folder, path.stem, path)
+    config = _config(folder / CONFIG_FILE)
+    return RunFolder(
+        folder,
+        label(config) or folder.resolve().name,
+        path,
+        run=_json(folder / RUN_FILE),
+        config=config,
+        timing=_json(folder / TIMING_FILE),
+    )

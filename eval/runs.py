@@ -4,12 +4,8 @@ TUM files are parsed by :func:`vimu.datasets.tum.read_tum`, whose errors name th
 and field, and whose one documented repair (dropping rows that exactly repeat the previous
 one, as Tango writes them) is reported as a warning and kept in ``traj.meta["repairs"]``.
 
-Run folders are as ``vimu run`` writes them: ``trajectory.tum`` plus ``config.resolved.yaml``.
-
-The configuration's label is, in order: the config's top-level ``name``; its IMU source
-(``single: imu3`` -> ``imu3``, ``virtual: [imu1, imu2]`` -> ``virtual(imu1+imu2)``); the
-folder name. Labels that collide get the folder name appended so no configuration hides
-another in the report.
+Run folders are read and labelled by :mod:`vimu.runs` (the run-folder module). Labels that
+collide get the folder name appended so no configuration hides another in the report.
 """
 
 from __future__ import annotations
@@ -21,17 +17,14 @@ from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
 
-import yaml
 from evo.core.trajectory import PoseTrajectory3D
 
 from vimu.core.errors import VimuError
 from vimu.datasets import tum
 from vimu.eval.trajectory import to_evo
+from vimu.runs import TRAJECTORY_FILE, read_run, run_label
 
-TRAJECTORY_FILE = "trajectory.tum"
-CONFIG_FILE = "config.resolved.yaml"
-# Keys under which a run config may name its IMU source.
-_IMU_KEYS = ("imu_source", "imu")
+__all__ = ["Run", "load_runs", "read_tum", "run_label"]
 
 
 def read_tum(path: str | PathLike, name: str | None = None) -> PoseTrajectory3D:
@@ -57,64 +50,21 @@ class Run:
     trajectory: PoseTrajectory3D
 
 
-def _imu_label(spec: object) -> str | None:
-    if isinstance(spec, str):
-        return spec
-    if not isinstance(spec, dict):
-        return None
-    if isinstance(spec.get("single"), str):
-        return spec["single"]
-    members = spec.get("virtual")
-    if isinstance(members, list | tuple) and members:
-        return "virtual(" + "+".join(str(m) for m in members) + ")"
-    return None
-
-
-def run_label(run_dir: str | PathLike) -> str:
-    """The configuration label of a run folder (see module docstring)."""
-    run_dir = Path(run_dir)
-    config_path = run_dir / CONFIG_FILE
-    if config_path.is_file():
-        try:
-            config = yaml.safe_load(config_path.read_text())
-        except yaml.YAMLError as err:
-            raise VimuError(f"not valid YAML: {err}", source=config_path) from err
-        if isinstance(config, dict):
-            if isinstance(config.get("name"), str) and config["name"].strip():
-                return config["name"].strip()
-            for key in _IMU_KEYS:
-                label = _imu_label(config.get(key))
-                if label:
-                    return label
-    return run_dir.resolve().name
-
-
-def _locate(run: Path) -> tuple[Path, Path]:
-    """(folder, trajectory file) of a RUN_DIR argument; a TUM file itself is accepted too."""
-    if run.is_file():
-        return run.parent, run
-    if not run.is_dir():
-        raise VimuError("run folder not found", source=run)
-    path = run / TRAJECTORY_FILE
-    if not path.is_file():
-        raise VimuError(f"run folder has no {TRAJECTORY_FILE}", source=path)
-    return run, path
-
-
 def load_runs(runs: Sequence[str | PathLike]) -> list[Run]:
     """Read every run's trajectory; raise :class:`VimuError` naming a missing file.
 
     Each entry is a run folder holding ``trajectory.tum`` or a TUM file itself; a file not
     named ``trajectory.tum`` is labelled by its stem.
     """
-    located = [_locate(Path(r)) for r in runs]
-    labels = [run_label(folder) if path.name == TRAJECTORY_FILE else path.stem for folder, path in located]
-    counts = Counter(labels)
+    folders = [read_run(r) for r in runs]
+    counts = Counter(f.label for f in folders)
     out = []
-    for (folder, path), label in zip(located, labels, strict=True):
+    for f in folders:
+        label = f.label
         if counts[label] > 1:
-            label = f"{label} [{path.stem if path.name != TRAJECTORY_FILE else folder.resolve().name}]"
-        out.append(Run(label, folder, path, read_tum(path, name=label)))
+            path = f.trajectory_path
+            label = f"{label} [{path.stem if path.name != TRAJECTORY_FILE else f.directory.resolve().name}]"
+        out.append(Run(label, f.directory, f.trajectory_path, read_tum(f.trajectory_path, name=label)))
     dupes = [label for label, n in Counter(r.label for r in out).items() if n > 1]
     if dupes:
         raise VimuError(f"two runs give the same configuration label {dupes[0]!r}", source="RUN_DIR")

@@ -13,7 +13,7 @@ BASE = {"dataset": {"path": "/data/x", "format": "asl"}, "imu_source": {"single"
 
 def test_defaults_and_overrides(tmp_path):
     c = resolve(BASE, ["backend.lag_s=5", "imu_source={virtual: [imu1, imu2]}", "run.duration_s=12"])
-    assert c.backend.lag_s == 5.0 and c.source_kind == "virtual" and c.source_imus == ("imu1", "imu2")
+    assert c.backend.lag_s == 5.0 and c.source.kind == "virtual" and c.source.imus == ("imu1", "imu2")
     assert c.duration_s == 12.0 and c.noise == "allan" and c.label == "virtual(imu1+imu2)"
     dump(c, tmp_path / "config.resolved.yaml")
     again = yaml.safe_load((tmp_path / "config.resolved.yaml").read_text())

@@ -76,3 +76,51 @@ def test_unknown_imu_and_noise_source_are_errors():
     with pytest.raises(VimuError) as err:
         SingleImu.from_sequence(seq, "imu1", "kalibr")
     assert err.value.field == "noise"
+
+
+# --- the registry ----------------------------------------------------------------------------
+
+
+def test_registry_parses_short_and_long_forms_and_names_labels():
+    from vimu.vio.imu_source import SingleSpec, VirtualSpec, parse_source, source_kinds, source_label
+
+    assert set(source_kinds()) >= {"single", "virtual"}
+    assert parse_source({"single": "imu3"}) == SingleSpec("imu3")
+    short = parse_source({"virtual": ["imu1", "imu2"]})
+    assert short == VirtualSpec(("imu1", "imu2")) and short.to_config() == {"virtual": ["imu1", "imu2"]}
+    long = parse_source({"virtual": {"imus": ["imu1", "imu2"], "reference": "imu2", "weighted": True}})
+    assert long.fusion_config().reference == "imu2" and long.fusion_config().weighted
+    assert parse_source(long.to_config()) == long
+    assert source_label({"virtual": ["imu1", "imu2"]}) == "virtual(imu1+imu2)"
+    assert source_label({"single": "imu3"}) == "imu3" and source_label("imu3") is None
+
+
+@pytest.mark.parametrize(
+    ("spec", "field"),
+    [
+        ({"virtual": {"imus": ["imu1", "imu2"], "weigthed": True}}, "imu_source.virtual.weigthed"),
+        ({"virtual": {"imus": ["imu1", "imu2"], "reference": "imu7"}}, "imu_source.virtual.reference"),
+        ({"virtual": {"imus": ["imu1", "imu2"], "rank_tol": -1}}, "imu_source.virtual.rank_tol"),
+        ({"virtual": {"imus": ["imu1", "imu1"]}}, "imu_source"),
+        ({"virtual": {"reference": "imu1"}}, "imu_source"),
+        ({"fancy": "imu1"}, "imu_source"),
+        ({"single": ["imu1"]}, "imu_source"),
+    ],
+)
+def test_registry_errors_name_the_field(spec, field):
+    from vimu.vio.imu_source import parse_source
+
+    with pytest.raises(VimuError) as err:
+        parse_source(spec, "run.yaml")
+    assert err.value.field == field and err.value.source == "run.yaml"
+
+
+def test_virtual_spec_reaches_the_fusion_config():
+    """reference and weighting from the spec change the built source (frame origin, noise)."""
+    from vimu.vio.imu_source import build_source
+
+    seq = _static_sequence(5.0)
+    with pytest.warns(UnobservableWarning):
+        ref2 = build_source(seq, {"virtual": {"imus": ["imu1", "imu2"], "reference": "imu2"}}, "calibration")
+    np.testing.assert_allclose(ref2.p_body_src, [0.1, 0, 0], atol=1e-12)  # imu2's origin, not the centroid
+    assert ref2.details["fusion"]["reference"] == "imu2" and ref2.name == "virtual(imu1+imu2)"

@@ -9,7 +9,8 @@ Schema (every key but ``dataset.path`` and ``imu_source`` has a default)::
       camera: cam0                      # camera stream to use (ignored without images)
       imu_chain: null                   # Kalibr IMU chain (default: kalibr_imu_chain.yaml in or beside it)
     imu_source:
-      virtual: [imu1, imu2, imu3, imu4, imu5]   # or  single: imu3
+      virtual: [imu1, imu2, imu3, imu4, imu5]   # or  single: imu3  (vimu.vio.imu_source registry;
+                                                # virtual: {imus: [...], reference, weighted, rank_tol})
     noise: allan                        # allan | calibration | preset:NAME
     init:
       window_s: 1.0                     # stationary window before the first keyframe
@@ -38,7 +39,7 @@ from vimu.core.errors import VimuError
 from vimu.core.yamlfile import read_yaml_mapping
 from vimu.vio.backend import BackendParams
 from vimu.vio.frontend import FrontEndParams
-from vimu.vio.imu_source import parse_noise
+from vimu.vio.imu_source import SourceSpec, parse_noise, parse_source
 
 FORMATS = ("asl", "magpie", "bag")
 
@@ -102,8 +103,7 @@ class RunConfig:
     dataset_format: str
     camera: str
     imu_chain: Path | None
-    source_kind: str  # "single" | "virtual"
-    source_imus: tuple[str, ...]
+    source: SourceSpec  # the parsed imu_source: entry
     noise: str
     init_window_s: float
     align_window_s: float | None
@@ -129,11 +129,7 @@ class RunConfig:
     def label(self) -> str:
         if self.resolved.get("name"):
             return str(self.resolved["name"])
-        return (
-            self.source_imus[0]
-            if self.source_kind == "single"
-            else "virtual(" + "+".join(self.source_imus) + ")"
-        )
+        return self.source.label
 
 
 def _params(cls, values: dict, source: str, section: str):
@@ -163,19 +159,8 @@ def resolve(raw: dict, overrides: list[str] | tuple[str, ...] = (), source: str 
         raise VimuError("missing (the dataset folder or bag)", source=source, field="dataset.path")
     if ds.get("format") not in FORMATS:
         raise VimuError(f"expected one of {', '.join(FORMATS)}", source=source, field="dataset.format")
-    spec = config["imu_source"]
-    if isinstance(spec, dict) and isinstance(spec.get("single"), str) and len(spec) == 1:
-        kind, imus = "single", (spec["single"],)
-    elif isinstance(spec, dict) and isinstance(spec.get("virtual"), list) and len(spec) == 1:
-        kind, imus = "virtual", tuple(str(n) for n in spec["virtual"])
-        if len(imus) < 2 or len(set(imus)) != len(imus):
-            raise VimuError(
-                "a virtual IMU needs two or more distinct IMUs", source=source, field="imu_source"
-            )
-    else:
-        raise VimuError(
-            "expected {single: NAME} or {virtual: [NAME, NAME, ...]}", source=source, field="imu_source"
-        )
+    imu_source = parse_source(config["imu_source"], source)
+    config["imu_source"] = imu_source.to_config()
     parse_noise(str(config["noise"]))
     run = config["run"]
     path = Path(ds["path"]).expanduser()
@@ -185,8 +170,7 @@ def resolve(raw: dict, overrides: list[str] | tuple[str, ...] = (), source: str 
         dataset_format=ds["format"],
         camera=str(ds.get("camera") or "cam0"),
         imu_chain=None if not ds.get("imu_chain") else Path(ds["imu_chain"]).expanduser(),
-        source_kind=kind,
-        source_imus=imus,
+        source=imu_source,
         noise=str(config["noise"]),
         init_window_s=float(config["init"]["window_s"]),
         align_window_s=None

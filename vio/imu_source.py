@@ -18,12 +18,26 @@ Noise (``noise=``):
   densities propagated through the fusion's linear maps (``ImuArray.covariance``).
 - ``"preset:NAME"``: a named model from ``vimu.fusion.presets`` (for the virtual IMU, applied
   to every member and propagated).
+
+The registry: a run configuration's ``imu_source:`` is a one-key mapping whose key names a
+source kind and whose value is that kind's spec. Each kind is one :class:`SourceSpec` class
+registered with :func:`register_source`; it parses its own spec, names its own label and builds
+the source from a ``Sequence``::
+
+    imu_source: {single: imu3}
+    imu_source: {virtual: [imu1, imu2, imu3]}                 # short form: all defaults
+    imu_source: {virtual: {imus: [imu1, imu2, imu3], reference: imu2, weighted: true, rank_tol: 0.05}}
+
+:func:`parse_source` turns such a mapping into a spec, :func:`source_label` names it for
+reports, :func:`build_source` builds it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from collections.abc import Sequence as Seq
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -31,6 +45,7 @@ from vimu.core.errors import VimuError
 from vimu.core.sequence import Sequence
 from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.fusion.allan import allan_from_stamps
+from vimu.fusion.array import CENTROID, DEFAULT_RANK_TOL
 from vimu.fusion.correction import correct, detect_static_window
 from vimu.fusion.noise_fit import fit_all, imu_noise
 from vimu.fusion.presets import get_preset
@@ -195,6 +210,8 @@ class VirtualImu(ImuSource):
     def from_sequence(
         cls, seq: Sequence, names: Seq[str], noise: str = "allan", config: FusionConfig | None = None
     ) -> VirtualImu:
+        """``config`` sets the fusion (reference, weighting, rank tolerance); default: centroid,
+        equal weights."""
         kind, preset = parse_noise(noise)
         names = list(names)
         for n in names:
@@ -231,7 +248,7 @@ class VirtualImu(ImuSource):
             "rank_Y": summary.rank_Y,
         }
         return cls(
-            name="virtual(" + "+".join(names) + ")",
+            name=virtual_label(names),
             frame="virtual",
             samples=result.samples,
             R_body_src=array.R_body_virtual,
@@ -241,3 +258,211 @@ class VirtualImu(ImuSource):
             description=f"virtual IMU over {', '.join(names)} (reference {summary.reference})",
             details=details,
         )
+
+
+def virtual_label(names: Seq[str]) -> str:
+    """The report label of the virtual IMU over ``names``: ``virtual(imu1+imu2)``."""
+    return "virtual(" + "+".join(str(n) for n in names) + ")"
+
+
+# --- the registry: one SourceSpec class per ``imu_source:`` key -------------------------------
+
+
+class SourceSpec(Protocol):
+    """A parsed ``imu_source:`` entry. ``kind`` is its YAML key."""
+
+    kind: ClassVar[str]
+
+    @classmethod
+    def parse(cls, value: object, source: str) -> SourceSpec:
+        """The spec from the YAML value under ``kind``; :class:`VimuError` naming ``imu_source``."""
+        ...
+
+    @property
+    def label(self) -> str:
+        """The name reports give this source."""
+        ...
+
+    @property
+    def imus(self) -> tuple[str, ...]:
+        """The sequence's IMUs this source reads."""
+        ...
+
+    def to_config(self) -> dict:
+        """The ``imu_source:`` mapping this spec parses back from (``config.resolved.yaml``)."""
+        ...
+
+    def build(self, seq: Sequence, noise: str) -> ImuSource:
+        """The source over ``seq`` with noise model ``noise`` (see the module docstring)."""
+        ...
+
+
+_REGISTRY: dict[str, type[SourceSpec]] = {}
+
+
+def register_source(cls: type[SourceSpec]) -> type[SourceSpec]:
+    """Class decorator: make ``cls`` the parser of ``imu_source: {cls.kind: ...}``."""
+    if cls.kind in _REGISTRY:
+        raise ValueError(f"IMU source kind {cls.kind!r} registered twice")
+    _REGISTRY[cls.kind] = cls
+    return cls
+
+
+def source_kinds() -> tuple[str, ...]:
+    """The registered ``imu_source:`` keys."""
+    return tuple(_REGISTRY)
+
+
+def _expected() -> str:
+    return " or ".join(f"{{{k}: ...}}" for k in _REGISTRY)
+
+
+def parse_source(spec: object, source: str = "config") -> SourceSpec:
+    """``{KIND: VALUE}`` → the registered kind's spec; errors name ``imu_source``."""
+    if not isinstance(spec, Mapping) or len(spec) != 1:
+        raise VimuError(f"expected {_expected()}", source=source, field="imu_source")
+    ((kind, value),) = spec.items()
+    if kind not in _REGISTRY:
+        raise VimuError(
+            f"unknown IMU source {kind!r} (expected {_expected()})", source=source, field="imu_source"
+        )
+    return _REGISTRY[kind].parse(value, source)
+
+
+def source_label(spec: object) -> str | None:
+    """The label of an ``imu_source:`` mapping, or None when it does not parse."""
+    try:
+        return parse_source(spec).label
+    except VimuError:
+        return None
+
+
+def build_source(seq: Sequence, spec: object, noise: str = "allan") -> ImuSource:
+    """Build an ``imu_source:`` mapping (or a parsed spec) over ``seq``."""
+    parsed = spec if hasattr(spec, "build") else parse_source(spec)
+    return parsed.build(seq, noise)
+
+
+def _options(
+    cls: type, value: Mapping, source: str, checks: Mapping[str, Callable[[object], object]]
+) -> dict:
+    """The spec mapping's keys checked against ``cls``'s fields and converted by ``checks``."""
+    names = [f.name for f in fields(cls)]
+    unknown = sorted(set(map(str, value)) - set(names))
+    if unknown:
+        raise VimuError(
+            f"unknown option {unknown[0]!r} (expected {', '.join(names)})",
+            source=source,
+            field=f"imu_source.{cls.kind}.{unknown[0]}",
+        )
+    out = {}
+    for key, raw in value.items():  # every key is a field: checked above
+        try:
+            out[key] = checks[key](raw)
+        except (TypeError, ValueError) as err:
+            raise VimuError(str(err), source=source, field=f"imu_source.{cls.kind}.{key}") from err
+    return out
+
+
+@register_source
+@dataclass(frozen=True)
+class SingleSpec:
+    """``single: NAME``: one calibrated IMU of the sequence."""
+
+    kind: ClassVar[str] = "single"
+    imu: str
+
+    @classmethod
+    def parse(cls, value: object, source: str) -> SingleSpec:
+        if not isinstance(value, str) or not value:
+            raise VimuError("expected {single: NAME}", source=source, field="imu_source")
+        return cls(value)
+
+    @property
+    def label(self) -> str:
+        return self.imu
+
+    @property
+    def imus(self) -> tuple[str, ...]:
+        return (self.imu,)
+
+    def to_config(self) -> dict:
+        return {self.kind: self.imu}
+
+    def build(self, seq: Sequence, noise: str) -> ImuSource:
+        return SingleImu.from_sequence(seq, self.imu, noise)
+
+
+def _names(value: object) -> tuple[str, ...]:
+    if not isinstance(value, list | tuple) or not all(isinstance(n, str) for n in value):
+        raise TypeError("expected a list of IMU names")
+    if len(value) < 2 or len(set(value)) != len(value):
+        raise ValueError("a virtual IMU needs two or more distinct IMUs")
+    return tuple(value)
+
+
+def _flag(value: object) -> bool:
+    if not isinstance(value, bool):
+        raise TypeError(f"expected true or false, got {value!r}")
+    return value
+
+
+def _positive(value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+        raise ValueError(f"expected a positive number, got {value!r}")
+    return float(value)
+
+
+@register_source
+@dataclass(frozen=True)
+class VirtualSpec:
+    """``virtual: [NAME, ...]`` or ``virtual: {imus: [...], reference, weighted, rank_tol}``: the
+    virtual IMU over two or more IMUs, fused as :class:`vimu.fusion.virtual.FusionConfig` says."""
+
+    kind: ClassVar[str] = "virtual"
+    imus: tuple[str, ...]
+    reference: str = CENTROID
+    weighted: bool = False
+    rank_tol: float = DEFAULT_RANK_TOL
+
+    @classmethod
+    def parse(cls, value: object, source: str) -> VirtualSpec:
+        if isinstance(value, list | tuple):  # the short form: every option at its default
+            value = {"imus": value}
+        if not isinstance(value, Mapping) or "imus" not in value:
+            raise VimuError(
+                "expected {virtual: [NAME, NAME, ...]} or {virtual: {imus: [NAME, ...], ...}}",
+                source=source,
+                field="imu_source",
+            )
+        try:
+            imus = _names(value["imus"])
+        except (TypeError, ValueError) as err:
+            raise VimuError(str(err), source=source, field="imu_source") from err
+        options = {k: v for k, v in value.items() if k != "imus"}
+        checks = {"reference": str, "weighted": _flag, "rank_tol": _positive}
+        spec = cls(imus, **_options(cls, options, source, checks))
+        if spec.reference not in (CENTROID, *spec.imus):
+            raise VimuError(
+                f"expected {CENTROID} or one of {', '.join(spec.imus)}, got {spec.reference!r}",
+                source=source,
+                field="imu_source.virtual.reference",
+            )
+        return spec
+
+    @property
+    def label(self) -> str:
+        return virtual_label(self.imus)
+
+    def fusion_config(self) -> FusionConfig:
+        return FusionConfig(reference=self.reference, weighted=self.weighted, rank_tol=self.rank_tol)
+
+    def to_config(self) -> dict:
+        options = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "imus"}
+        defaults = {f.name: f.default for f in fields(self) if f.name != "imus"}
+        if options == defaults:
+            return {self.kind: list(self.imus)}
+        return {self.kind: {"imus": list(self.imus), **options}}
+
+    def build(self, seq: Sequence, noise: str) -> ImuSource:
+        return VirtualImu.from_sequence(seq, self.imus, noise, self.fusion_config())

@@ -30,20 +30,20 @@ def register(subparsers) -> None:
     p.set_defaults(run=run)
 
 
+def _announce(source) -> None:
+    print(f"IMU source: {source.description}; noise: {source.noise_origin}")
+
+
 def run(args: argparse.Namespace) -> int:
-    from vimu.runs import build_source, execute, load_sequence, write_run
+    from vimu.runs import run_configuration
     from vimu.vio.config import load
 
     config = load(args.config, args.set)
-    seq = load_sequence(config, progress=not args.no_progress)
-    source = build_source(seq, config)
-    print(f"IMU source: {source.description}; noise: {source.noise_origin}")
-    result = execute(seq, source, config, progress=not args.no_progress)
-    out = write_run(args.out, config, source, result)
-    t = result.timing
+    done = run_configuration(config, args.out, progress=not args.no_progress, on_source=_announce)
+    result, t = done.result, done.result.timing
     rtf = t.get("realtime_factor_vio") or t.get("realtime_factor_total")
     print(
         f"{result.mode}: {len(result.trajectory)} poses over {t['sequence_s']:.1f} s in {t['total_s']:.1f} s "
-        f"(real-time factor {rtf:.2f}); wrote {out}/trajectory.tum"
+        f"(real-time factor {rtf:.2f}); wrote {done.directory}/trajectory.tum"
     )
     return 0
