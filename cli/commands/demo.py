@@ -55,10 +55,14 @@ def demo_configs(data: Path, duration_s: float | None = None) -> dict[str, dict]
     }
 
 
+def _announce(source) -> None:
+    print(f"[2/3] VIO with {source.description}; noise: {source.noise_origin}")
+
+
 def run(args: argparse.Namespace) -> int:
-    from vimu.commands import eval as eval_command
     from vimu.datasets.synth.sequence import SynthConfig, write_synthetic
-    from vimu.runs import build_source, execute, load_sequence, write_run
+    from vimu.eval import evaluate_runs
+    from vimu.runs import load_sequence, run_configuration
     from vimu.vio.config import load
 
     out = Path(args.out)
@@ -79,22 +83,13 @@ def run(args: argparse.Namespace) -> int:
         path.write_text(yaml.safe_dump(raw, sort_keys=False))
         config = load(path)
         seq = seq or load_sequence(config, progress=progress)
-        source = build_source(seq, config)
-        print(f"[2/3] VIO with {source.description}; noise: {source.noise_origin}")
-        result = execute(seq, source, config, progress=progress)
-        run_dirs.append(write_run(out / "runs" / name, config, source, result))
+        done = run_configuration(config, out / "runs" / name, seq=seq, progress=progress, on_source=_announce)
+        run_dirs.append(done.directory)
 
     print("[3/3] evaluating against the ground truth")
     gt = data / "mav0" / "state_groundtruth_estimate0" / "groundtruth_tum.txt"
-    eval_args = argparse.Namespace(
-        gt=str(gt),
-        run_dirs=[str(d) for d in run_dirs],
-        out=str(out / "report"),
-        align="se3",
-        max_diff=0.01,
-        t_offset=0.0,
-        delta=[1.0, 5.0, 10.0],
-    )
-    eval_command.run(eval_args)
+    report = evaluate_runs(str(gt), [str(d) for d in run_dirs], str(out / "report"))
+    print(report.table)
+    print(f"report: {report.files.report_html}  (metrics: {report.files.metrics_json})")
     print(f"re-run one configuration: vimu run {out / 'configs' / 'virtual.yaml'} --out RUN_DIR")
     return 0

@@ -3,11 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import shlex
-
-from tqdm import tqdm
-
-from vimu.core.errors import VimuError
 
 
 def _deltas(text: str) -> list[float]:
@@ -70,57 +65,17 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vimu.eval.metrics import evaluate
-    from vimu.eval.report import comparison_table, text_table, write_report
-    from vimu.eval.runs import load_runs, read_tum
+    from vimu.eval import evaluate_runs
 
-    if not args.max_diff > 0:
-        raise VimuError(f"must be a positive number of seconds, got {args.max_diff}", field="--max-diff")
-    gt = read_tum(args.gt, name="ground truth")
-    runs = load_runs(args.run_dirs)
-    evaluations = [
-        evaluate(
-            gt,
-            r.trajectory,
-            label=r.label,
-            alignment=args.align,
-            max_diff_s=args.max_diff,
-            t_offset_est_gt_s=args.t_offset,
-            deltas_m=args.delta,
-            gt_source=str(args.gt),
-            est_source=str(r.trajectory_path),
-        )
-        for r in tqdm(runs, desc="evaluating", unit="run", disable=len(runs) < 2)
-    ]
-    command = shlex.join(
-        [
-            "vimu",
-            "eval",
-            "--gt",
-            str(args.gt),
-            *map(str, args.run_dirs),
-            "--out",
-            str(args.out),
-            "--align",
-            args.align,
-            "--max-diff",
-            f"{args.max_diff:g}",
-            "--t-offset",
-            f"{args.t_offset:g}",
-            "--delta",
-            ",".join(f"{d:g}" for d in args.delta),
-        ]
-    )
-    files = write_report(
+    result = evaluate_runs(
+        args.gt,
+        args.run_dirs,
         args.out,
-        gt_source=args.gt,
-        gt_xyz=gt.positions_xyz,
-        evaluations=evaluations,
+        align=args.align,
+        max_diff_s=args.max_diff,
+        t_offset_s=args.t_offset,
         deltas_m=args.delta,
-        gt_repairs=gt.meta.get("repairs"),
-        command=command,
     )
-    header, rows = comparison_table([e.metrics for e in evaluations], args.delta)
-    print(text_table(header, rows))
-    print(f"report: {files.report_html}  (metrics: {files.metrics_json})")
+    print(result.table)
+    print(f"report: {result.files.report_html}  (metrics: {result.files.metrics_json})")
     return 0
