@@ -6,6 +6,6 @@ Subpackages: ``vimu.fusion`` (virtual IMU, noise, simulation; pure numpy/scipy),
 """
 
 from vimu.core.errors import VimuError
+from vimu.core.version import __version__
 
-__version__ = "0.1.0"
 __all__ = ["VimuError", "__version__"]

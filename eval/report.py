@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vimu import __version__
+from vimu.core.version import __version__
 from vimu.eval import plots
 from vimu.eval.metrics import ConfigurationMetrics, Evaluation
 

@@ -37,3 +37,11 @@ def test_every_module_imports_under_vimu():
             if parts == ["__main__"]:
                 continue
             importlib.import_module(".".join([name, *parts]))
+
+
+def test_one_version():
+    from vimu.core.version import __version__
+
+    text = (ROOT / "pyproject.toml").read_text()
+    assert re.search(r'^version = "([^"]+)"', text, re.M).group(1) == __version__
+    assert importlib.import_module("vimu").__version__ == __version__
