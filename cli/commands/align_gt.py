@@ -9,11 +9,8 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from vimu.core.errors import VimuError
-from vimu.core.sequence import PoseTrajectory
-from vimu.datasets.euroc import read_euroc_groundtruth
+from vimu.datasets.ground_truth import read_ground_truth
 from vimu.datasets.imu_csv import read_imu_csv
-from vimu.datasets.tango import AREA_FILE, START_FILE, read_tango, read_tango_csv
-from vimu.datasets.tum import read_tum
 from vimu.fusion.extrinsics import GtImuAlignment, align_gt_imu
 
 
@@ -50,25 +47,6 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
-def load_ground_truth(path: Path) -> PoseTrajectory:
-    """Any ground-truth format vimu reads, chosen by what ``path`` is."""
-    if path.is_dir():
-        if (path / START_FILE).is_file() and (path / AREA_FILE).is_file():
-            return read_tango(path)
-        for candidate in ("gt.txt", "groundtruth.txt"):
-            if (path / candidate).is_file():
-                return read_tum(path / candidate)
-        raise VimuError(f"folder holds neither {START_FILE} + {AREA_FILE} nor gt.txt", source=path)
-    if not path.is_file():
-        raise VimuError("file not found", source=path)
-    if path.suffix == ".csv":
-        header = path.open().readline()
-        if "px" in header and "rw" in header:
-            return read_tango_csv(path, world="start", body="device")
-        return read_euroc_groundtruth(path)
-    return read_tum(path)
-
-
 def format_result(r: GtImuAlignment) -> str:
     rot = Rotation.from_matrix(r.R_imu_gt)
     rotvec_deg = np.degrees(rot.as_rotvec())
@@ -101,41 +79,6 @@ def format_result(r: GtImuAlignment) -> str:
     )
 
 
-def _plot(path: Path, r: GtImuAlignment, gt: PoseTrajectory, imu) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from vimu.fusion.kinematics import angular_velocity_body
-
-    t_mid, w = angular_velocity_body(gt.t_ns, gt.q_world_body_xyzw)
-    speed = np.linalg.norm(w, axis=1)
-    speed[np.diff(gt.t_ns) > 100_000_000] = np.nan  # break the line across tracking dropouts
-    t0 = imu.t_ns[0]
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, 7))
-    ax1.plot(r.lag_s, r.lag_correlation, lw=0.8)
-    ax1.axvline(r.offset_gt_imu_s, color="r", lw=0.8, label=f"offset {r.offset_gt_imu_s:+.4f} s")
-    ax1.set_xlabel("offset t_imu - t_gt [s]")
-    ax1.set_ylabel("speed correlation")
-    ax1.legend()
-    shift = int(round(r.offset_gt_imu_s * 1e9))
-    ax2.plot((imu.t_ns - t0) * 1e-9, np.linalg.norm(imu.gyro, axis=1), lw=0.6, label=f"|gyro| {r.imu_frame}")
-    ax2.plot(
-        (t_mid + shift - t0) * 1e-9,
-        speed,
-        lw=0.6,
-        label=f"|omega| {r.gt_frame}",
-    )
-    ax2.set_xlabel("IMU time [s]")
-    ax2.set_ylabel("angular speed [rad/s]")
-    ax2.legend()
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def run(args) -> int:
     imu = read_imu_csv(args.imu, name=args.name)
     name = args.name or args.imu.stem
@@ -151,7 +94,7 @@ def run(args) -> int:
             )
         imu = correct(imu, chain[name])
         calibrated = True
-    gt = load_ground_truth(args.gt)
+    gt = read_ground_truth(args.gt)
     result = align_gt_imu(gt, imu, max_offset_s=args.max_offset, rate_hz=args.rate, lowpass_hz=args.lowpass)
     if imu.cleaning is not None and (imu.cleaning.n_duplicates or imu.cleaning.n_reordered):
         print(f"IMU stamps: {imu.cleaning.describe()}")
@@ -178,6 +121,8 @@ def run(args) -> int:
         args.out.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
         print(f"wrote {args.out}")
     if args.plot is not None:
-        _plot(args.plot, result, gt, imu)
+        from vimu.eval.align_gt_plot import plot_gt_imu_alignment
+
+        plot_gt_imu_alignment(args.plot, result, gt, imu)
         print(f"wrote {args.plot}")
     return 0

@@ -9,26 +9,20 @@ the folder unchanged.
 
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from vimu.core.constants import GRAVITY_WORLD
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuCalibration
-from vimu.datasets.imu_csv import write_imu_csv
-from vimu.datasets.kalibr import read_imu_chain, write_imu_chain
-from vimu.datasets.tum import write_tum
+from vimu.datasets.simulation import read_layout_file, write_simulation
 from vimu.fusion import simulate as sim
 from vimu.fusion.motion import ConstantTwist, Motion, Static, ground_robot, hallway_loop, handheld
 from vimu.fusion.presets import PRESETS, get_preset
 
 # A Unix-like epoch (2023-11-14) so stamps look like a recording's and stress float conversions.
 DEFAULT_START_NS = 1_700_000_000_000_000_000
-_LAYOUT_CSV_COLUMNS = ("name", "px", "py", "pz", "qx", "qy", "qz", "qw")
 _DEFAULT_N = {"axes": 6, "cube": 8, "magpie": 5}
 
 
@@ -96,46 +90,13 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
-def _read_layout_csv(path: Path) -> list[ImuCalibration]:
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        missing = [c for c in _LAYOUT_CSV_COLUMNS if c not in (reader.fieldnames or [])]
-        if missing:
-            raise VimuError(
-                f"missing columns {missing}; expected {','.join(_LAYOUT_CSV_COLUMNS)}", source=path
-            )
-        rows = list(reader)
-    if not rows:
-        raise VimuError("no IMU rows", source=path)
-    try:
-        values = np.array([[float(r[c]) for c in _LAYOUT_CSV_COLUMNS[1:]] for r in rows])
-    except ValueError as err:
-        raise VimuError(f"not a number: {err}", source=path) from None
-    if not np.all(np.isfinite(values)):
-        raise VimuError("contains NaN or inf", source=path)
-    return sim.layout_from_poses([r["name"] for r in rows], values[:, :3], values[:, 3:], source=str(path))
-
-
 def _calibrations(args) -> tuple[list[ImuCalibration], str]:
     name = args.layout
     if name in sim.LAYOUTS:
         n = args.n or _DEFAULT_N[name]
         return sim.layout(name, n, spacing=args.spacing), name
     path = Path(name)
-    if not path.is_file():
-        raise VimuError(
-            f"not a layout name ({', '.join(sim.LAYOUTS)}) nor an existing file",
-            source=name,
-            field="--layout",
-        )
-    if path.suffix.lower() in (".yaml", ".yml"):
-        calibs = list(read_imu_chain(path).values())
-    elif path.suffix.lower() == ".csv":
-        calibs = _read_layout_csv(path)
-    else:
-        raise VimuError(
-            "layout file must be a Kalibr YAML (.yaml) or a CSV (.csv)", source=path, field="--layout"
-        )
+    calibs = read_layout_file(path)
     if args.n is not None:
         if not 1 <= args.n <= len(calibs):
             raise VimuError(f"has {len(calibs)} IMUs, asked for {args.n}", source=path, field="--n")
@@ -207,12 +168,6 @@ def run(args) -> int:
         truth_rate_hz=args.truth_rate,
         progress=True,
     )
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    for name in tqdm(list(result.imus), desc="write", unit="file"):
-        write_imu_csv(out / f"{name}.csv", result.imus[name])
-    write_imu_chain(out / "kalibr_imu_chain.yaml", result.calibrations)
-    write_tum(out / "gt.txt", sim.to_pose_trajectory(result.truth))
     config = {
         "preset": sim.preset_summary(preset),
         "layout": layout_name,
@@ -230,13 +185,8 @@ def run(args) -> int:
         },
         "start_ns": args.start_ns,
         "gravity_world_m_s2": GRAVITY_WORLD.tolist(),
-        "files": {
-            "imus": [f"{n}.csv" for n in result.imus],
-            "calibration": "kalibr_imu_chain.yaml",
-            "ground_truth": "gt.txt (TUM, body in world)",
-        },
     }
-    (out / "simulation.json").write_text(json.dumps(config, indent=2))
+    out = write_simulation(args.out, result, config)
     n = len(next(iter(result.imus.values())))
     d = preset.densities()
     print(
