@@ -135,6 +135,9 @@ def fuse_stacked(
     """Fuse synchronous, corrected measurements: the paper's eqs. 6–9, vectorized over epochs.
 
     gyro, accel: (n, N, 3) each IMU's rate (rad/s) and specific force (m/s²) in its own frame.
+    Epoch-major, unlike :func:`virtual_imu`'s per-IMU (N, n, 3) stacks: each epoch's row is then
+    one contiguous (3N,) vector in the maps' column order, so the fusion is one matrix product per
+    map without copying (``virtual_imu`` resamples IMU by IMU, so it fuses block by block instead).
     Returns (ω (n, 3) rad/s, a (n, 3) m/s², α (n, 3) rad/s² or None), all in the virtual frame.
     """
     maps = maps or array.maps()

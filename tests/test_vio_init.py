@@ -20,10 +20,10 @@ def test_euroc_gravity_direction_within_one_degree(euroc_dir):
     assert init.stationary
     gt = seq.ground_truth.interpolate(np.array([cam_t[-1]]))
     up_body_gt = gt.rotations.as_matrix()[0].T @ np.array([0.0, 0.0, 1.0])
-    angle = np.degrees(np.arccos(np.clip(init.gravity_src @ up_body_gt, -1, 1)))
+    angle = np.degrees(np.arccos(np.clip(init.up_src @ up_body_gt, -1, 1)))
     assert angle < 1.0, angle
     # The initial attitude maps that direction to world up.
-    np.testing.assert_allclose(init.R_world_src @ init.gravity_src, [0, 0, 1], atol=1e-9)
+    np.testing.assert_allclose(init.R_world_src @ init.up_src, [0, 0, 1], atol=1e-9)
 
 
 def test_moving_window_is_not_called_stationary():

@@ -67,8 +67,8 @@ def test_alignment_recovers_gravity_speed_and_scale_while_accelerating(hallway):
     # The mean specific force is tilted by the acceleration; the alignment is not.
     sel = (source.samples.t_ns >= cam.t_ns[window[0]]) & (source.samples.t_ns <= t0)
     assert _angle_deg(source.samples.accel[sel].mean(axis=0), up_true) > 2.0
-    assert _angle_deg(al.gravity_src, up_true) < 2.0
-    np.testing.assert_allclose(al.R_world_src @ al.gravity_src, [0, 0, 1], atol=1e-9)
+    assert _angle_deg(al.up_src, up_true) < 2.0
+    np.testing.assert_allclose(al.R_world_src @ al.up_src, [0, 0, 1], atol=1e-9)
     speed = np.linalg.norm(al.v_world)
     assert abs(speed / np.linalg.norm(v_true) - 1.0) < 0.1, (speed, v_true)
     # Compared in src (the world's yaw is a convention): the direction within a few degrees.

@@ -38,14 +38,14 @@ class InitialState:
     ``src`` is the smallest one that levels it (yaw is unobservable without other sensors).
     gyro_bias: (3,) rad/s (the mean rate if stationary, else zero). accel_bias: (3,) m/s², only
     the magnitude error along gravity (a tilt and a bias cannot be told apart at rest).
-    gravity_src: (3,) unit vector, "up" in ``src`` (the mean specific force direction).
+    up_src: (3,) unit vector, "up" in ``src`` (the mean specific force direction).
     stationary: whether the window passed the stillness test. window_ns: (start, stop).
     """
 
     R_world_src: np.ndarray
     gyro_bias: np.ndarray
     accel_bias: np.ndarray
-    gravity_src: np.ndarray
+    up_src: np.ndarray
     stationary: bool
     window_ns: tuple[int, int]
 
@@ -57,7 +57,7 @@ class InitialState:
         return {
             "stationary": self.stationary,
             "window_ns": list(self.window_ns),
-            "gravity_src": self.gravity_src.tolist(),
+            "up_src": self.up_src.tolist(),
             "gyro_bias": self.gyro_bias.tolist(),
             "accel_bias": self.accel_bias.tolist(),
             "roll_pitch_deg": np.degrees(
@@ -213,7 +213,7 @@ def drift_against_ground_truth(
     g0 = gt.interpolate(np.array([t0_ns]))
     R_gt = g0.rotations.as_matrix()[0] @ R_gt_src
     # Keep the ground truth's heading, level with the IMU's gravity direction.
-    fix, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [R_gt @ init.gravity_src])
+    fix, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [R_gt @ init.up_src])
     R0 = fix.as_matrix() @ R_gt
     samples = samples.slice(samples.t_ns <= t0_ns + int(after_s * 1e9) + 1)
     traj, _ = dead_reckon(

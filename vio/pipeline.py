@@ -192,7 +192,7 @@ def run_vio(
                 al.R_world_src,
                 al.gyro_bias,
                 al.accel_bias,
-                al.gravity_src,
+                al.up_src,
                 False,
                 (int(al.t_window_ns[0]), t0),
             )

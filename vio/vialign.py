@@ -125,7 +125,7 @@ class Alignment:
     """The aligned state at the window's last frame (``t_ns``) and its uncertainty.
 
     R_world_src: (3, 3), world Z up, yaw as ``initial_state`` chooses it. v_world: (3,) m/s.
-    gyro_bias (3,) rad/s, accel_bias (3,) m/s², in ``src``. gravity_src: (3,) unit "up" in src.
+    gyro_bias (3,) rad/s, accel_bias (3,) m/s², in ``src``. up_src: (3,) unit "up" in src.
     rotation_cov: (3, 3) rad², tangent of ``R_world_src`` in ``src`` (right perturbation, as
     GTSAM's ``Pose3``); velocity_cov: (3, 3) (m/s)², world; bias_sigma: (6,) accel m/s² then
     gyro rad/s (GTSAM's ``ConstantBias`` order). All from the refinement's marginals.
@@ -141,7 +141,7 @@ class Alignment:
     v_world: np.ndarray
     gyro_bias: np.ndarray
     accel_bias: np.ndarray
-    gravity_src: np.ndarray
+    up_src: np.ndarray
     rotation_cov: np.ndarray
     velocity_cov: np.ndarray
     bias_sigma: np.ndarray
@@ -162,7 +162,7 @@ class Alignment:
     @property
     def tilt_sigma(self) -> float:
         """rad, the larger σ of the attitude about the two level axes (the gravity direction)."""
-        P = np.eye(3) - np.outer(self.gravity_src, self.gravity_src)
+        P = np.eye(3) - np.outer(self.up_src, self.up_src)
         return float(np.sqrt(np.linalg.eigvalsh(P @ self.rotation_cov @ P).max()))
 
     def as_dict(self) -> dict:
@@ -598,7 +598,7 @@ def _refine(t_ns, inc, tr, pos, vel, g0, features, gyro_bias, K, R_src_cam, p_sr
         v_world=C @ result.atVector(V(n - 1)),
         gyro_bias=bias.gyroscope(),
         accel_bias=bias.accelerometer(),
-        gravity_src=R_last.T @ _UP,
+        up_src=R_last.T @ _UP,
         rotation_cov=cov_x[:3, :3],
         velocity_cov=C @ cov_v @ C.T,
         bias_sigma=np.sqrt(np.diag(cov_b)),
