@@ -25,16 +25,43 @@ COMMANDS: tuple[str, ...] = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+# One line per command for `vimu --help`, so listing them imports none of them (numpy, GTSAM,
+# OpenCV, matplotlib): a command module is imported only when it runs. A command without a line
+# here is imported to list it.
+SUMMARIES: dict[str, str] = {
+    "fuse": "fuse several raw IMU CSVs into one virtual IMU",
+    "array": "print the IMU array geometry, singular values of Y and noise gains",
+    "eval": "ATE/RPE of run folders against ground truth, with plots and a report",
+    "simulate": "simulate N IMUs on one rigid body (MagPIE-style CSVs + Kalibr YAML + TUM truth)",
+    "allan": "Allan deviation and IEEE 952 noise fit of one IMU CSV (Kalibr imu.yaml out)",
+    "study": "reproducible studies (scaling: the paper's Table 1 and Figure 1)",
+    "synth": "render a synthetic visual-inertial sequence (ASL + Kalibr YAMLs + TUM truth [+ ROS1 bag])",
+    "align-gt": "estimate the clock offset and rotation between ground truth and an IMU",
+    "run": "run VIO (or IMU-only dead reckoning) on a dataset with one IMU or the virtual IMU",
+    "demo": "synthetic hallway: VIO with one IMU vs the 5-IMU virtual IMU, evaluated, in one command",
+}
+
+
+def _named_command(argv: list[str]) -> str | None:
+    """The subcommand on the command line (the first non-option word), if it is one."""
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in COMMANDS else None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser for ``argv``: the named command's full parser, the others listed by summary."""
     parser = argparse.ArgumentParser(
         prog="vimu",
         description="Fuse several MEMS IMUs into a virtual IMU and evaluate it in visual-inertial odometry.",
     )
     parser.add_argument("--version", action="version", version=f"vimu {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    named = _named_command(sys.argv[1:] if argv is None else argv)
     for name in COMMANDS:
-        module = importlib.import_module(f"vimu.commands.{name.replace('-', '_')}")
-        module.register(sub)
+        if name == named or (named is None and name not in SUMMARIES):
+            importlib.import_module(f"vimu.commands.{name.replace('-', '_')}").register(sub)
+        elif named is None:
+            sub.add_parser(name, help=SUMMARIES[name])
     return parser
 
 
@@ -44,8 +71,7 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = build_parser(argv).parse_args(argv)
     warnings.showwarning = _one_line_warning
     try:
         return int(args.run(args) or 0)

@@ -17,7 +17,6 @@ from vimu.fusion.extrinsics import GtImuAlignment, align_gt_imu
 def register(sub) -> None:
     p = sub.add_parser(
         "align-gt",
-        help="estimate the clock offset and rotation between ground truth and an IMU",
         description="Cross-correlates angular speeds for the clock offset (t_imu = t_gt + offset), then "
         "solves Wahba's problem on the aligned angular velocities for the rotation gt body -> IMU. "
         "GT: a TUM file, an EuRoC ground-truth data.csv, a Tango CSV, or a MagPIE drive folder "

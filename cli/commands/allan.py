@@ -33,7 +33,6 @@ CHANNELS = GYRO_CHANNELS + ACCEL_CHANNELS
 def register(sub) -> None:
     p = sub.add_parser(
         "allan",
-        help="Allan deviation and IEEE 952 noise fit of one IMU CSV (Kalibr imu.yaml out)",
         description="IN has columns t,gx,gy,gz,ax,ay,az (t integer ns; rad/s; m/s^2), or the EuRoC "
         "imu0/data.csv header. Writes DIR/allan.json, DIR/allan.png and DIR/imu.yaml. A record whose "
         "stamps stray more than --jitter-tolerance from the nominal period is refused unless --resample "

@@ -15,7 +15,7 @@ from vimu.fusion.array import DEFAULT_RANK_TOL, build_array
 
 
 def register(sub) -> None:
-    p = sub.add_parser("array", help="print the IMU array geometry, singular values of Y and noise gains")
+    p = sub.add_parser("array")
     p.add_argument("--calib", required=True, type=Path, help="Kalibr IMU-chain YAML")
     p.add_argument("--reference", default="centroid", help="'centroid' or a member IMU name")
     p.add_argument(

@@ -24,7 +24,6 @@ DEMO_SINGLE = "imu3"  # the middle of the column: the fairest single IMU
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "demo",
-        help="synthetic hallway: VIO with one IMU vs the 5-IMU virtual IMU, evaluated, in one command",
         description=(
             "Render the synthetic hallway (60 s at 20 Hz, five simulated MEMS IMUs), run VIO with "
             f"{DEMO_SINGLE} alone and with the virtual IMU over {', '.join(DEMO_IMUS)} on the same images, "

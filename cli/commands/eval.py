@@ -20,7 +20,6 @@ def _deltas(text: str) -> list[float]:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "eval",
-        help="ATE/RPE of run folders against ground truth, with plots and a report",
         description=(
             "Associate each RUN_DIR/trajectory.tum with the ground truth, align it, and compute "
             "APE/ATE and RPE with evo (the same numbers as evo_ape/evo_rpe with --all_pairs "

@@ -18,7 +18,6 @@ from vimu.fusion.virtual import FusionConfig, FusionSummary, virtual_imu
 def register(sub) -> None:
     p = sub.add_parser(
         "fuse",
-        help="fuse several raw IMU CSVs into one virtual IMU",
         description="Each input CSV's file stem names its Kalibr entry (imu1.csv <-> imu1). Columns "
         "t,gx,gy,gz,ax,ay,az: t integer ns, rad/s, m/s^2 (specific force, gravity kept). The output has "
         "the same columns, in the virtual frame.",

@@ -8,7 +8,6 @@ import argparse
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "run",
-        help="run VIO (or IMU-only dead reckoning) on a dataset with one IMU or the virtual IMU",
         description=(
             "Load the dataset named in CONFIG.yaml, build the IMU source (single: IMU, or virtual: "
             "[IMU, ...]) with its noise model, and run monocular VIO (GTSAM fixed-lag smoother); "

@@ -29,7 +29,6 @@ _DEFAULT_N = {"axes": 6, "cube": 8, "magpie": 5}
 def register(sub) -> None:
     p = sub.add_parser(
         "simulate",
-        help="simulate N IMUs on one rigid body (MagPIE-style CSVs + Kalibr YAML + TUM truth)",
         description="Simulate an IMU array following the Kalibr IMU-chain model with white noise, bias "
         "random walk, bias instability, turn-on bias and quantization from a preset. LAYOUT is axes "
         "(the paper's code: IMUs 0.1 m apart along +-x,+-y,+-z), cube (corners, face centres, edge "

@@ -30,7 +30,7 @@ def parse_n(text: str) -> list[int]:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("study", help="reproducible studies (scaling: the paper's Table 1 and Figure 1)")
+    p = sub.add_parser("study")
     studies = p.add_subparsers(dest="study", metavar="STUDY", required=True)
     s = studies.add_parser(
         "scaling",
