@@ -17,7 +17,8 @@ def test_help_lists_every_command_without_loading_the_library():
         "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
         "    try: main(['--help'])\n"
         "    except SystemExit: pass\n"
-        "heavy = sorted(m for m in ('numpy', 'scipy', 'gtsam', 'cv2', 'matplotlib', 'evo') if m in sys.modules)\n"
+        "libs = ('numpy', 'scipy', 'gtsam', 'cv2', 'matplotlib', 'evo')\n"
+        "heavy = sorted(m for m in libs if m in sys.modules)\n"
         "print(heavy); print(out.getvalue())\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -13,21 +12,9 @@ from vimu.datasets.imu_csv import read_imu_csv
 from vimu.datasets.kalibr import read_imu_chain
 from vimu.datasets.noise_yaml import write_kalibr_imu_yaml
 from vimu.eval.allan_plot import plot_allan
-from vimu.fusion.allan import DEFAULT_JITTER_TOLERANCE, ONE_SIGMA, allan_deviation, uniform_record
-from vimu.fusion.array import build_array
+from vimu.fusion.allan import DEFAULT_JITTER_TOLERANCE, ONE_SIGMA
+from vimu.fusion.allan_report import CHANNELS, AllanOptions, allan_report
 from vimu.fusion.correction import correct
-from vimu.fusion.noise_fit import (
-    ACCEL_CHANNELS,
-    GYRO_CHANNELS,
-    TERMS,
-    NoiseFit,
-    detect_motion,
-    fit_all,
-    imu_noise,
-)
-from vimu.fusion.noise_predict import compare, member_densities, predict_virtual_noise
-
-CHANNELS = GYRO_CHANNELS + ACCEL_CHANNELS
 
 
 def register(sub) -> None:
@@ -81,46 +68,6 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
-def _clean(value):
-    """JSON-safe: arrays to lists, NaN/inf to null."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _clean(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
-
-
-def _channel_json(fit: NoiseFit, allan, c: int) -> dict:
-    out = {t: fit.coefficients[t].as_dict() for t in TERMS}
-    out.update(
-        taus=allan.taus,
-        adev=allan.adev[:, c],
-        ci_low=fit.ci_low,
-        ci_high=fit.ci_high,
-        edf=fit.edf,
-        noise_alpha=fit.alpha,
-        model_adev=fit.model_adev(allan.taus),
-        slope_method={k: v.as_dict() for k, v in fit.slope.items()},
-        fit={
-            "tau_min_s": fit.tau_min,
-            "tau_max_s": fit.tau_max,
-            "points": fit.n_points,
-            "iterations": fit.iterations,
-            "reduced_chi2": fit.reduced_chi2,
-            "warnings": fit.warnings,
-        },
-    )
-    return out
-
-
 def _fmt(coef) -> str:
     if coef.value is not None:
         return f"{coef.value:.3e}"
@@ -129,38 +76,23 @@ def _fmt(coef) -> str:
     return "-"
 
 
-def _analyse(samples, args, source):
-    """Uniform record → ADEV → IEEE 952 fits → static check, with the command's options."""
-    data = np.column_stack([samples.gyro, samples.accel])
-    uniform, sampling = uniform_record(
-        samples.t_ns,
-        data,
+def _options(args) -> AllanOptions:
+    return AllanOptions(
         rate_hz=args.rate,
-        tolerance=args.jitter_tolerance,
+        jitter_tolerance=args.jitter_tolerance,
         resample=args.resample,
-        channels=CHANNELS,
-        source=str(source),
-    )
-    allan = allan_deviation(
-        uniform,
-        sampling.rate_hz,
-        channels=CHANNELS,
         grid=args.grid,
         per_decade=args.per_decade,
         confidence=args.confidence,
-        source=str(source),
-        sampling=sampling,
+        max_tau_fraction=args.max_tau_fraction,
+        quantization=args.quantization,
+        ramp=args.ramp,
     )
-    motion = detect_motion(uniform[:, :3], uniform[:, 3:], allan.rate_hz)
-    fits = fit_all(
-        allan, quantization=args.quantization, ramp=args.ramp, max_tau_fraction=args.max_tau_fraction
-    )
-    return allan, fits, motion
 
 
-def _prediction(args, fits) -> dict:
-    """Fit each member (corrected into its IMU frame with the chain's intrinsics) and predict the
-    virtual IMU's noise through the fusion map; compare with the fit of IN."""
+def _members(args) -> tuple[dict, dict, dict]:
+    """The member CSVs corrected into their IMU frames (keyed by Kalibr entry = file stem), the
+    chain, and each member's file."""
     calibs = read_imu_chain(args.calib)
     names = [p.stem for p in args.members]
     missing = [n for n in names if n not in calibs]
@@ -171,22 +103,8 @@ def _prediction(args, fits) -> dict:
             source=args.calib,
             field=missing[0],
         )
-    member_fits, static = {}, {}
-    for path, name in zip(args.members, names, strict=True):
-        corrected = correct(read_imu_csv(path), calibs[name])
-        _, member_fits[name], motion = _analyse(corrected, args, path)
-        static[name] = motion.static
-    array = build_array([calibs[n] for n in names], args.reference)
-    members = member_densities(member_fits, names)
-    pred = predict_virtual_noise(array, members)
-    return {
-        "members": names,
-        "reference": args.reference,
-        "maps": "unweighted least squares (vimu fuse without --weighted)",
-        "members_static": static,
-        "member_densities": {q: v.tolist() for q, v in members.items()},
-        "comparison": compare(pred, fits),
-    }
+    members = {n: correct(read_imu_csv(p), calibs[n]) for p, n in zip(args.members, names, strict=True)}
+    return members, calibs, {n: str(p) for p, n in zip(args.members, names, strict=True)}
 
 
 def run(args) -> int:
@@ -202,64 +120,30 @@ def run(args) -> int:
                 field="--start/--stop",
             )
         samples = samples.slice(keep)
-    allan, fits, motion = _analyse(samples, args, args.input)
-    sampling = allan.sampling
-    noise = imu_noise(fits, allan.rate_hz, inflation=args.inflation)
-
-    warnings = []
-    if not motion.static:
-        warnings.append(
-            "the record is not static (" + "; ".join(motion.reasons) + "): the Allan deviation mixes "
-            "motion with sensor noise, so every fitted value is an upper bound, not a noise parameter"
-        )
-    if sampling.resampled and sampling.interpolated_fraction > 0.001:
-        warnings.append(
-            f"{100 * sampling.interpolated_fraction:.2f}% of the uniform record is interpolated across gaps; "
-            "short-tau noise is biased low there"
-        )
-    for name, fit in fits.items():
-        warnings.extend(f"{name}: {w}" for w in fit.warnings)
-    trustworthy = motion.static and all(f.trustworthy for f in fits.values())
-
-    prediction = None
+    members = calibs = sources = None
     if args.members:
         if args.calib is None:
             raise VimuError("--members needs --calib (the members' Kalibr IMU chain)", field="--calib")
-        prediction = _prediction(args, fits)
-        if not all(prediction["members_static"].values()):
-            warnings.append("some members are not static: the predicted noise is an upper bound too")
+        members, calibs, sources = _members(args)
+    report = allan_report(
+        samples,
+        _options(args),
+        source=str(args.input),
+        window_s=(args.start, args.stop),
+        inflation=args.inflation,
+        members=members,
+        calibs=calibs,
+        reference=args.reference,
+        member_sources=sources,
+    )
+    allan, fits, motion, noise = report.allan, report.fits, report.motion, report.noise
+    sampling, cleaning, prediction = allan.sampling, samples.cleaning, report.prediction
 
-    cleaning = samples.cleaning
-    doc = {
-        "input": str(args.input),
-        "window_s": [args.start, args.stop],
-        "n_samples_read": len(samples),
-        "stamp_cleaning": None
-        if cleaning is None
-        else {
-            "n_raw": cleaning.n_raw,
-            "duplicates_dropped": cleaning.n_duplicates,
-            "reordered": cleaning.n_reordered,
-            "max_backstep_s": cleaning.max_backstep_ns * 1e-9,
-        },
-        "sampling": sampling.as_dict(),
-        "rate_hz": allan.rate_hz,
-        "duration_s": allan.duration_s,
-        "confidence": allan.confidence,
-        "edf": "NIST SP 1065 simple approximation for the overlapping ADEV, noise type from the fitted model",
-        "fit_tau_bound": f"tau <= {args.max_tau_fraction:g} T",
-        "static_check": motion.as_dict(),
-        "trustworthy": trustworthy,
-        "warnings": warnings,
-        "channels": {name: _channel_json(fits[name], allan, allan.channel(name)) for name in CHANNELS},
-        "noise_model": noise.as_dict(),
-        "prediction": prediction,
-    }
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    (out / "allan.json").write_text(json.dumps(_clean(doc), indent=1))
+    (out / "allan.json").write_text(json.dumps(report.to_dict(), indent=1))
     title = f"{args.input.name}: {allan.duration_s:.0f} s at {allan.rate_hz:.4g} Hz"
-    if not trustworthy:
+    if not report.trustworthy:
         title += " (NOT a static record: upper bounds)" if not motion.static else " (poor model fit)"
     plot_allan(allan, fits, out / "allan.png", title=title)
     write_kalibr_imu_yaml(out / "imu.yaml", noise, rostopic=args.rostopic)
@@ -290,7 +174,7 @@ def run(args) -> int:
             ratios = ", ".join("n.i." if r is None else f"{r:.3f}" for r in row["ratio"])
             pred = ", ".join(f"{v:.3e}" for v in row["predicted"])
             print(f"  {q:11} predicted [{pred}] {row['unit']}; ratio x,y,z: {ratios}")
-    for w in warnings:
+    for w in report.warnings:
         print(f"warning: {w}")
     print(f"wrote {out / 'allan.json'}, {out / 'allan.png'}, {out / 'imu.yaml'}")
     return 0
