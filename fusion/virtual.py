@@ -225,20 +225,9 @@ def _residual_noise(
     return s
 
 
-def virtual_imu(
-    streams: Mapping[str, ImuSamples],
-    calibs: Mapping[str, ImuCalibration],
-    config: FusionConfig | None = None,
-    *,
-    names: Sequence[str] | None = None,
-) -> FusionResult:
-    """Fuse raw member streams (each in its IMU's own frame, as recorded) into the virtual IMU.
-
-    streams: raw samples keyed by IMU name; calibs: Kalibr calibrations keyed by name;
-    names: which IMUs to use and in what order (default: all streams, in the given order).
-    """
-    config = config or FusionConfig()
-    names = list(names or streams.keys())
+def _check_names(
+    streams: Mapping[str, ImuSamples], calibs: Mapping[str, ImuCalibration], names: list[str]
+) -> None:
     if len(names) < 2:
         raise VimuError(f"fusion needs at least 2 IMUs, got {len(names)}", field="imus")
     missing = [n for n in names if n not in calibs]
@@ -251,17 +240,18 @@ def virtual_imu(
     absent = [n for n in names if n not in streams]
     if absent:
         raise VimuError(f"no samples for IMU '{absent[0]}'", field=absent[0])
-    array = build_array([calibs[n] for n in names], config.reference, rank_tol=config.rank_tol)
-    maps_full = array.check_observability(array.maps())
 
-    prepared, reports = [], []
-    for n in names:
-        s = streams[n] if streams[n].cleaning is not None else cleaned(streams[n])
-        s = shift_clock(correct(s, calibs[n]), calibs[n].time_offset_s)
-        prepared.append(s)
-    periods = [nominal_period_ns(s.t_ns) for s in prepared]
 
-    window = config.static_window
+def _prepare(stream: ImuSamples, calib: ImuCalibration) -> ImuSamples:
+    """Steps 1–3: stamps cleaned (unless the reader did), Kalibr model inverted, clock shifted."""
+    s = stream if stream.cleaning is not None else cleaned(stream)
+    return shift_clock(correct(s, calib), calib.time_offset_s)
+
+
+def _remove_static_biases(
+    prepared: list[ImuSamples], array: ImuArray, names: list[str], window: StaticWindow | str | None
+) -> tuple[StaticWindow | None, list[tuple] | None]:
+    """Step 4, in place: the window used (detected for ``"auto"``) and each IMU's (gyro, accel) bias."""
     if window == "auto":
         window = detect_static_window(prepared[0])
         if window is None:
@@ -270,12 +260,31 @@ def virtual_imu(
                 source=names[0],
                 field="static_window",
             )
-    biases = _static_biases(prepared, array, window) if isinstance(window, StaticWindow) else None
-    if biases is not None:
-        for s, (bg, ba) in zip(prepared, biases, strict=True):
-            s.gyro = s.gyro - bg
-            s.accel = s.accel - ba
+    if not isinstance(window, StaticWindow):
+        return None, None
+    biases = _static_biases(prepared, array, window)
+    for s, (bg, ba) in zip(prepared, biases, strict=True):
+        s.gyro = s.gyro - bg
+        s.accel = s.accel - ba
+    return window, biases
 
+
+@dataclass
+class _Resampled:
+    """Step 5: every IMU on one clock (m,) ns. G, A: (N, m, 3) rad/s and m/s², per-IMU contiguous;
+    valid: (N, m) where an IMU has data; var_factor: (N, m) interpolation variance factors."""
+
+    clock: np.ndarray
+    clock_name: str
+    G: np.ndarray
+    A: np.ndarray
+    valid: np.ndarray
+    var_factor: np.ndarray
+
+
+def _resample_all(
+    prepared: list[ImuSamples], names: list[str], config: FusionConfig, max_gap: list[float]
+) -> _Resampled:
     ref_index = 0 if config.reference == CENTROID else names.index(config.reference)
     if config.rate_hz is None:
         clock = prepared[ref_index].t_ns
@@ -283,9 +292,7 @@ def virtual_imu(
     else:
         clock = uniform_clock(prepared, config.rate_hz)
         clock_name = f"uniform {config.rate_hz:g} Hz"
-    max_gap = [config.max_gap_periods * p for p in periods]
     m, n_imu = clock.shape[0], len(names)
-    # Per-IMU contiguous stacks (N, m, 3): rate (rad/s) and specific force (m/s²) at every epoch.
     G = np.empty((n_imu, m, 3))
     A = np.empty((n_imu, m, 3))
     valid = np.empty((n_imu, m), dtype=bool)
@@ -293,27 +300,38 @@ def virtual_imu(
     for i, (s, g) in enumerate(zip(prepared, max_gap, strict=True)):
         r = resample(s, clock, int(g), out=(G[i], A[i]))
         valid[i], var_factor[i] = r.valid, r.weight_var
+    return _Resampled(clock, clock_name, G, A, valid, var_factor)
 
+
+def _weights(calibs: Mapping[str, ImuCalibration], names: list[str], weighted: bool) -> dict:
+    """Per-IMU white-noise sigmas (N,) for weighted fusion, or None each (equal weights)."""
+    if not weighted:
+        return {"gyro_sigma": None, "accel_sigma": None}
+    if any(calibs[n].noise is None for n in names):
+        raise VimuError("weighted fusion needs noise densities for every IMU", source="calibration")
+    return {
+        "gyro_sigma": np.array([calibs[n].noise.gyro_white for n in names]),
+        "accel_sigma": np.array([calibs[n].noise.accel_white for n in names]),
+    }
+
+
+def _fuse_epochs(
+    array: ImuArray, r: _Resampled, weights: dict, min_imus: int, with_alpha: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
+    """Step 6: (ω (m, 3), a (m, 3), α (m, 3) or None, used (m,)); NaN where an epoch is left out."""
+    n_imu, m = r.valid.shape
     omega = np.full((m, 3), np.nan)
     accel = np.full((m, 3), np.nan)
-    alpha = None if maps_full.alpha is None else np.full((m, 3), np.nan)
-    weights = {"gyro_sigma": None, "accel_sigma": None}
-    if config.weighted:
-        if any(calibs[n].noise is None for n in names):
-            raise VimuError("weighted fusion needs noise densities for every IMU", source="calibration")
-        weights = {
-            "gyro_sigma": np.array([calibs[n].noise.gyro_white for n in names]),
-            "accel_sigma": np.array([calibs[n].noise.accel_white for n in names]),
-        }
+    alpha = np.full((m, 3), np.nan) if with_alpha else None
     # Epochs grouped by which IMUs have data there (one bit per IMU); nearly all use every IMU.
     codes = np.zeros(m, dtype=np.int64)
     for i in range(n_imu):
-        codes |= valid[i].astype(np.int64) << i
+        codes |= r.valid[i].astype(np.int64) << i
     every = (1 << n_imu) - 1
     used = np.zeros(m, dtype=bool)
     for code in np.unique(codes):
         pattern = (int(code) >> np.arange(n_imu)) & 1 == 1
-        if pattern.sum() < config.min_imus:
+        if pattern.sum() < min_imus:
             continue
         sub = array if code == every else array.subset(pattern)
         sub_w = {k: None if v is None else v[pattern] for k, v in weights.items()}
@@ -324,57 +342,124 @@ def virtual_imu(
         rows = np.flatnonzero(codes == code)
         members = np.flatnonzero(pattern)
         if code == every:  # nearly all epochs: fuse the whole stacks in place (no gathers), keep these rows
-            w, a, al = _fuse_per_imu(sub, maps, list(G), list(A))
+            w, a, al = _fuse_per_imu(sub, maps, list(r.G), list(r.A))
             w, a, al = w[rows], a[rows], None if al is None else al[rows]
         else:
-            w, a, al = _fuse_per_imu(sub, maps, [G[i][rows] for i in members], [A[i][rows] for i in members])
+            w, a, al = _fuse_per_imu(
+                sub, maps, [r.G[i][rows] for i in members], [r.A[i][rows] for i in members]
+            )
         omega[rows], accel[rows], used[rows] = w, a, True
         if alpha is not None and al is not None:
             alpha[rows] = al
-    n_used = valid.sum(axis=0)
+    return omega, accel, alpha, used
 
-    full = np.flatnonzero(used & valid.all(axis=0))[:RESIDUAL_MAX_EPOCHS]
-    maps_w = array.maps(**weights)
-    hp = max(8, int(RESIDUAL_HIGHPASS_S * 1e9 / np.median(np.diff(clock))))
-    stacked_g = G[:, full].transpose(1, 0, 2).reshape(full.size, -1)  # (k, 3N)
-    a_rigid = A[:, full].transpose(1, 0, 2).reshape(full.size, -1) - _apply(
+
+def _member_noise(
+    array: ImuArray, maps_w: FusionMaps, r: _Resampled, omega: np.ndarray, used: np.ndarray
+) -> tuple[np.ndarray | None, np.ndarray | None, int]:
+    """Step 7: per-channel white-noise variances (3N,) of gyro and accel from the fit residuals
+    (None when too few epochs), and how many epochs they come from."""
+    full = np.flatnonzero(used & r.valid.all(axis=0))[:RESIDUAL_MAX_EPOCHS]
+    hp = max(8, int(RESIDUAL_HIGHPASS_S * 1e9 / np.median(np.diff(r.clock))))
+    stacked_g = r.G[:, full].transpose(1, 0, 2).reshape(full.size, -1)  # (k, 3N)
+    a_rigid = r.A[:, full].transpose(1, 0, 2).reshape(full.size, -1) - _apply(
         array.Q, quadratic_rates(omega[full])
     )
-    s_g = _residual_noise(maps_w.gyro_hat, stacked_g, var_factor[:, full].T, hp)
-    s_a = _residual_noise(maps_w.accel_hat, a_rigid, var_factor[:, full].T, hp)
+    s_g = _residual_noise(maps_w.gyro_hat, stacked_g, r.var_factor[:, full].T, hp)
+    s_a = _residual_noise(maps_w.accel_hat, a_rigid, r.var_factor[:, full].T, hp)
+    return s_g, s_a, int(full.size)
 
-    for i, (n, s) in enumerate(zip(names, prepared, strict=True)):
-        gaps, gap_s = _gaps(s.t_ns, max_gap[i])
-        rep = ImuReport(
-            name=n,
-            cleaning=s.cleaning,
-            period_ms=periods[i] / 1e6,
-            time_offset_s=calibs[n].time_offset_s,
-            gaps=gaps,
-            gap_total_s=gap_s,
-            epochs_missing=int((~valid[i]).sum()),
+
+def _imu_report(
+    name: str,
+    s: ImuSamples,
+    calib: ImuCalibration,
+    period_ns: float,
+    max_gap_ns: float,
+    valid: np.ndarray,
+    bias: tuple | None,
+    s_g: np.ndarray | None,
+    s_a: np.ndarray | None,
+) -> ImuReport:
+    """What happened to one IMU; s_g, s_a: its three residual variances per sensor, or None."""
+    gaps, gap_s = _gaps(s.t_ns, max_gap_ns)
+    rep = ImuReport(
+        name=name,
+        cleaning=s.cleaning,
+        period_ms=period_ns / 1e6,
+        time_offset_s=calib.time_offset_s,
+        gaps=gaps,
+        gap_total_s=gap_s,
+        epochs_missing=int((~valid).sum()),
+    )
+    if bias is not None:
+        rep.gyro_bias, rep.accel_bias = bias[0].tolist(), bias[1].tolist()
+    root = np.sqrt(1e9 / period_ns)
+    if s_g is not None:
+        rep.gyro_sigma = np.sqrt(s_g).tolist()
+        rep.gyro_density = (np.sqrt(s_g) / root).tolist()
+    if s_a is not None:
+        rep.accel_sigma = np.sqrt(s_a).tolist()
+        rep.accel_density = (np.sqrt(s_a) / root).tolist()
+    return rep
+
+
+def virtual_imu(
+    streams: Mapping[str, ImuSamples],
+    calibs: Mapping[str, ImuCalibration],
+    config: FusionConfig | None = None,
+    *,
+    names: Sequence[str] | None = None,
+) -> FusionResult:
+    """Fuse raw member streams (each in its IMU's own frame, as recorded) into the virtual IMU.
+
+    streams: raw samples keyed by IMU name; calibs: Kalibr calibrations keyed by name;
+    names: which IMUs to use and in what order (default: all streams, in the given order).
+    The steps are the module docstring's.
+    """
+    config = config or FusionConfig()
+    names = list(names or streams.keys())
+    _check_names(streams, calibs, names)
+    array = build_array([calibs[n] for n in names], config.reference, rank_tol=config.rank_tol)
+    maps_full = array.check_observability(array.maps())
+
+    prepared = [_prepare(streams[n], calibs[n]) for n in names]  # 1–3
+    periods = [nominal_period_ns(s.t_ns) for s in prepared]
+    window, biases = _remove_static_biases(prepared, array, names, config.static_window)  # 4
+    max_gap = [config.max_gap_periods * p for p in periods]
+    r = _resample_all(prepared, names, config, max_gap)  # 5
+    weights = _weights(calibs, names, config.weighted)
+    omega, accel, alpha, used = _fuse_epochs(
+        array, r, weights, config.min_imus, maps_full.alpha is not None
+    )  # 6
+    maps_w = array.maps(**weights)
+    s_g, s_a, residual_epochs = _member_noise(array, maps_w, r, omega, used)  # 7
+
+    reports = [
+        _imu_report(
+            n,
+            s,
+            calibs[n],
+            periods[i],
+            max_gap[i],
+            r.valid[i],
+            None if biases is None else biases[i],
+            None if s_g is None else s_g[3 * i : 3 * i + 3],
+            None if s_a is None else s_a[3 * i : 3 * i + 3],
         )
-        if biases is not None:
-            rep.gyro_bias, rep.accel_bias = biases[i][0].tolist(), biases[i][1].tolist()
-        root = np.sqrt(1e9 / periods[i])
-        if s_g is not None:
-            rep.gyro_sigma = np.sqrt(s_g[3 * i : 3 * i + 3]).tolist()
-            rep.gyro_density = (np.sqrt(s_g[3 * i : 3 * i + 3]) / root).tolist()
-        if s_a is not None:
-            rep.accel_sigma = np.sqrt(s_a[3 * i : 3 * i + 3]).tolist()
-            rep.accel_density = (np.sqrt(s_a[3 * i : 3 * i + 3]) / root).tolist()
-        reports.append(rep)
-
+        for i, (n, s) in enumerate(zip(names, prepared, strict=True))
+    ]
+    clock = r.clock
     gains = array.gains()
     summary = FusionSummary(
         names=names,
         reference=config.reference,
-        clock=clock_name,
+        clock=r.clock_name,
         t_start_ns=int(clock[used][0]) if used.any() else 0,
         t_stop_ns=int(clock[used][-1]) if used.any() else 0,
-        epochs_total=m,
+        epochs_total=clock.shape[0],
         epochs_written=int(used.sum()),
-        epochs_reduced=int((used & ~valid.all(axis=0)).sum()),
+        epochs_reduced=int((used & ~r.valid.all(axis=0)).sum()),
         epochs_dropped=int((~used).sum()),
         max_gap_ms=float(max(max_gap) / 1e6),
         rank_tol=config.rank_tol,
@@ -383,11 +468,9 @@ def virtual_imu(
         unobservable_alpha_axes=maps_full.unobservable_axes.tolist(),
         gain_gyro=gains["gyro"].tolist(),
         gain_accel=gains["accel"].tolist(),
-        static_window_s=None
-        if not isinstance(window, StaticWindow)
-        else [window.start_ns * 1e-9, window.stop_ns * 1e-9],
+        static_window_s=None if window is None else [window.start_ns * 1e-9, window.stop_ns * 1e-9],
         imus=reports,
-        residual_epochs=int(full.size),
+        residual_epochs=residual_epochs,
     )
     if s_g is not None:
         summary.virtual_gyro_sigma = np.sqrt(np.diag(array.covariance(np.sqrt(s_g), "gyro", maps_w))).tolist()
@@ -395,5 +478,6 @@ def virtual_imu(
         summary.virtual_accel_sigma = np.sqrt(
             np.diag(array.covariance(np.sqrt(s_a), "accel", maps_w))
         ).tolist()
+    n_used = r.valid.sum(axis=0)
     out = ImuSamples(clock[used], omega[used], accel[used], frame="virtual", name="virtual")
     return FusionResult(out, None if alpha is None else alpha[used], n_used[used], array, maps_full, summary)
