@@ -41,3 +41,11 @@ def test_version_and_a_commands_help(capsys):
     with pytest.raises(SystemExit) as end:
         main(["evall"])
     assert end.value.code == 2 and "invalid choice: 'evall'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_each_command_starts_as_a_program(command):
+    """One subprocess per command: ``python -m vimu CMD --help`` imports the command and builds
+    its parser in a fresh interpreter (the in-process tests cover what the commands do)."""
+    done = subprocess.run([sys.executable, "-m", "vimu", command, "--help"], capture_output=True, text=True)
+    assert done.returncode == 0 and f"usage: vimu {command}" in done.stdout, done.stderr

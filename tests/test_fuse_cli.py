@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -16,8 +16,17 @@ from vimu.main import main
 HEADER = "t,gx,gy,gz,ax,ay,az\n"
 
 
-def _vimu(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vimu", *args], capture_output=True, text=True)
+@pytest.fixture
+def vimu(capsys):
+    """``vimu ARGS`` in this process: its exit code, stdout and stderr."""
+
+    def run(*args: str) -> SimpleNamespace:
+        capsys.readouterr()
+        code = main(list(args))
+        out = capsys.readouterr()
+        return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)
+
+    return run
 
 
 @pytest.fixture
@@ -76,37 +85,37 @@ def test_synthetic_rows_fuse_and_exit_zero(tmp_path, chain, capsys):
         (lambda p: p.rename(p.with_name("imu9.csv")), "no entry 'imu9'"),
     ],
 )
-def test_bad_input_is_one_line_exit_2(tmp_path, chain, mutate, needle):
+def test_bad_input_is_one_line_exit_2(tmp_path, chain, mutate, needle, vimu):
     paths = _inputs(tmp_path)
     mutate(paths[1])
     if not paths[1].exists():
         paths[1] = paths[1].with_name("imu9.csv")
-    proc = _vimu("fuse", "--calib", str(chain), "--out", str(tmp_path / "v.csv"), *map(str, paths))
+    proc = vimu("fuse", "--calib", str(chain), "--out", str(tmp_path / "v.csv"), *map(str, paths))
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if not line.startswith("warning:")]
     assert len(lines) == 1 and "Traceback" not in proc.stderr
     assert needle in lines[0] and str(paths[1].name) in lines[0]
 
 
-def test_fewer_than_two_imus_and_bad_yaml(tmp_path, chain):
+def test_fewer_than_two_imus_and_bad_yaml(tmp_path, chain, vimu):
     paths = _inputs(tmp_path)
-    proc = _vimu("fuse", "--calib", str(chain), "--out", str(tmp_path / "v.csv"), str(paths[0]))
+    proc = vimu("fuse", "--calib", str(chain), "--out", str(tmp_path / "v.csv"), str(paths[0]))
     assert proc.returncode == 2 and "at least 2" in proc.stderr
     broken = tmp_path / "broken.yaml"
     broken.write_text(chain.read_text().replace("  T_i_b:", "  T_x_y:", 2))
-    proc = _vimu("fuse", "--calib", str(broken), "--out", str(tmp_path / "v.csv"), *map(str, paths))
+    proc = vimu("fuse", "--calib", str(broken), "--out", str(tmp_path / "v.csv"), *map(str, paths))
     assert proc.returncode == 2 and "field 'imu1.T_i_b': missing" in proc.stderr
     bad = tmp_path / "bad.yaml"
     bad.write_text(chain.read_text().replace("[1.0, 0.0, 0.0, -0.05]", "[1.0, 0.0, 0.0]", 1))
-    proc = _vimu("fuse", "--calib", str(bad), "--out", str(tmp_path / "v.csv"), *map(str, paths))
+    proc = vimu("fuse", "--calib", str(bad), "--out", str(tmp_path / "v.csv"), *map(str, paths))
     assert proc.returncode == 2 and "imu1.T_i_b" in proc.stderr and "4x4" in proc.stderr
 
 
-def test_real_drive_with_backwards_stamps_and_gaps(magpie_dir, tmp_path):
+def test_real_drive_with_backwards_stamps_and_gaps(magpie_dir, tmp_path, vimu):
     """talbot_ugv_2 has backwards stamps in imu1 and imu2 and gaps up to ~76 ms."""
     drive = magpie_dir / "talbot_ugv_2"
     out = tmp_path / "virtual.csv"
-    proc = _vimu(
+    proc = vimu(
         "fuse",
         "--calib",
         str(magpie_dir / "kalibr_imu_chain.yaml"),
@@ -137,22 +146,22 @@ def test_real_drive_with_backwards_stamps_and_gaps(magpie_dir, tmp_path):
     assert summary["epochs_written"] + summary["epochs_dropped"] == summary["epochs_total"]
 
 
-def test_array_gains_on_the_magpie_column(magpie_dir):
+def test_array_gains_on_the_magpie_column(magpie_dir, vimu):
     import json
 
     calib = str(magpie_dir / "kalibr_imu_chain.yaml")
-    centroid = json.loads(_vimu("array", "--calib", calib, "--json").stdout)
+    centroid = json.loads(vimu("array", "--calib", calib, "--json").stdout)
     assert [d["name"] for d in centroid["imus"]] == ["imu1", "imu2", "imu3", "imu4", "imu5"]
     assert max(centroid["gain_accel"]) <= 0.5
     np.testing.assert_allclose(centroid["gain_gyro"], 1 / np.sqrt(5), rtol=1e-9)
     assert centroid["rank_Y"] == 2 and len(centroid["warnings"]) == 1
-    at_imu1 = json.loads(_vimu("array", "--calib", calib, "--reference", "imu1", "--json").stdout)
+    at_imu1 = json.loads(vimu("array", "--calib", calib, "--reference", "imu1", "--json").stdout)
     lateral = sorted(at_imu1["gain_accel"])[1:]
     # extrapolating α over the 15 cm lever arm to the column's end: 1/N + d²/Σd² for a line
     assert all(0.75 <= g <= 0.95 for g in lateral)
 
 
 def test_module_entry_point_has_help():
-    assert shutil.which(sys.executable)
-    proc = _vimu("--help")
+    """The one subprocess test here (``python -m vimu``); tests/test_cli.py runs each command once."""
+    proc = subprocess.run([sys.executable, "-m", "vimu", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "fuse" in proc.stdout
