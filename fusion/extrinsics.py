@@ -179,6 +179,141 @@ def _wahba(b: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, float, float]:
     return R, fit, fit / aa if aa > 0 else float("nan")
 
 
+def _gt_rates(gt: PoseTrajectory, max_gap_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    """(t (k,) ns, ω (k, 3) rad/s in the gt body): angular velocity between poses, except across
+    dropouts (an interval longer than ``max_gap_ns`` is not a rate)."""
+    t_mid, w_gt = angular_velocity_body(gt.t_ns, gt.q_world_body_xyzw)
+    short = np.diff(gt.t_ns) <= max_gap_ns
+    t_mid, w_gt = t_mid[short], w_gt[short]
+    if t_mid.size < 2:
+        raise VimuError("ground truth has no two poses closer than max_gap_s", source=gt.source or gt.body)
+    return t_mid, w_gt
+
+
+def _check_spans(
+    gt_span: tuple[int, int], imu_span: tuple[int, int], max_offset_s: float, source: str
+) -> None:
+    max_off_ns = int(max_offset_s * 1e9)
+    best_overlap = min(gt_span[1] + max_off_ns, imu_span[1]) - max(gt_span[0] - max_off_ns, imu_span[0])
+    if best_overlap <= 0:
+        raise VimuError(
+            f"ground truth [{gt_span[0] / 1e9:.3f}, {gt_span[1] / 1e9:.3f}] s and IMU "
+            f"[{imu_span[0] / 1e9:.3f}, {imu_span[1] / 1e9:.3f}] s never overlap, even shifted by "
+            f"±{max_offset_s:g} s (raise max_offset_s if the clocks differ more)",
+            source=source,
+            field="t",
+        )
+
+
+@dataclass
+class _Coarse:
+    """The speed-correlation peak: offset (ns), its correlation, and the admissible lags' curve."""
+
+    offset_ns: float
+    peak: float
+    lags: np.ndarray
+    r: np.ndarray
+    admissible: np.ndarray
+
+
+def _coarse_offset(
+    A: _Lattice, B: _Lattice, rate_hz: float, max_offset_s: float, min_overlap_s: float, source: str
+) -> _Coarse:
+    """Step 1: the lag that best correlates the angular speeds (sub-sample by a parabola)."""
+    lags, r, n = _masked_pearson(
+        np.linalg.norm(A.values, axis=1), A.valid, np.linalg.norm(B.values, axis=1), B.valid
+    )
+    admissible = (np.abs(lags) <= max_offset_s * rate_hz) & (n >= min_overlap_s * rate_hz) & np.isfinite(r)
+    if not admissible.any():
+        raise VimuError(
+            f"ground truth and IMU overlap less than {min_overlap_s:g} s at every offset within "
+            f"±{max_offset_s:g} s (gaps included)",
+            source=source,
+            field="t",
+        )
+    k = int(np.argmax(np.where(admissible, r, -np.inf)))
+    frac = 0.0
+    if 0 < k < r.size - 1 and admissible[k - 1] and admissible[k + 1]:
+        frac = _parabola_peak(r[k - 1], r[k], r[k + 1])
+    return _Coarse((lags[k] + frac) * (1e9 / rate_hz), float(r[k]), lags, r, admissible)
+
+
+class _Shifted:
+    """The IMU's lattice signal shifted by a fractional offset, scored against the ground truth."""
+
+    def __init__(self, A: _Lattice, B: _Lattice, lattice: np.ndarray, period_ns: float, min_pairs: float):
+        self.A, self.B, self.period_ns, self.min_pairs = A, B, period_ns, min_pairs
+        self.x = (lattice - lattice[0]).astype(float)
+
+    def imu(self, offset_ns: float) -> tuple[np.ndarray, np.ndarray]:
+        """(values (m, 3), valid (m,)) of the IMU at lattice time + offset."""
+        count = self.x.size
+        xq = self.x + offset_ns
+        vals = np.stack([np.interp(xq, self.x, self.B.values[:, j]) for j in range(3)], axis=1)
+        idx = np.clip(np.rint(xq / self.period_ns).astype(np.int64), 0, count - 1)
+        inside = (xq >= 0) & (xq <= self.x[-1])
+        valid = self.B.valid
+        return vals, inside & valid[idx] & valid[np.clip(idx + 1, 0, count - 1)] & valid[
+            np.clip(idx - 1, 0, count - 1)
+        ]
+
+    def score(self, offset_ns: float) -> float:
+        """The vector correlation at ``offset_ns``: Wahba fit over the product of norms."""
+        b, vb = self.imu(offset_ns)
+        m = self.A.valid & vb
+        if m.sum() < self.min_pairs:
+            return -np.inf
+        a_c, b_c = self.A.values[m] - self.A.values[m].mean(0), b[m] - b[m].mean(0)
+        _, fit, _ = _wahba(b_c, a_c)
+        return fit / float(np.sqrt(np.sum(a_c**2) * np.sum(b_c**2)))
+
+    def refine(self, coarse_ns: float) -> float:
+        """Step 2: the offset maximizing the vector correlation within ±2 periods of ``coarse_ns``."""
+        steps = coarse_ns + np.linspace(-2.0, 2.0, 41) * self.period_ns
+        scores = np.array([self.score(s) for s in steps])
+        j = int(np.argmax(scores))
+        frac = _parabola_peak(scores[j - 1], scores[j], scores[j + 1]) if 0 < j < steps.size - 1 else 0.0
+        return steps[j] + frac * (steps[1] - steps[0])
+
+
+def _robust_rotation(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """Step 3: b ≈ bias + s R a by Wahba's SVD, with one pass of outlier rejection (5 MADs).
+
+    Returns (R (3, 3), s, bias (3,), keep (n,))."""
+    keep = np.ones(a.shape[0], dtype=bool)
+    for _ in range(2):
+        a_mean, b_mean = a[keep].mean(0), b[keep].mean(0)
+        R, _, scale = _wahba(b[keep] - b_mean, a[keep] - a_mean)
+        bias = b_mean - scale * R @ a_mean
+        resid = np.linalg.norm(b - bias - scale * (a @ R.T), axis=1)
+        med = np.median(resid[keep])
+        mad = 1.4826 * np.median(np.abs(resid[keep] - med))
+        keep = resid <= med + 5.0 * max(mad, 1e-12)
+    return R, scale, bias, keep
+
+
+def _rotation_sigma(
+    a_k: np.ndarray, resid_vec: np.ndarray, scale: float, rate_hz: float, lowpass_hz: float, source: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Step 4: (excitation (3,) rad/s RMS per principal axis, rotation 1σ (3,) deg about them).
+
+    Small-angle Wahba information (tr(C)I − C)·s²/σ², with σ² the per-axis residual variance
+    and N reduced by the filter's correlation time."""
+    a_c = a_k - a_k.mean(0)
+    C = a_c.T @ a_c
+    evals, evecs = np.linalg.eigh(C)
+    order = np.argsort(evals)[::-1]
+    evals, evecs = evals[order], evecs[:, order]
+    excitation = np.sqrt(np.maximum(evals, 0.0) / a_c.shape[0])
+    if excitation[-1] <= 0 or excitation[0] < 1e-3:
+        raise VimuError("the ground truth barely rotates: nothing to align", source=source)
+    sigma2 = float(np.mean(resid_vec**2))
+    n_eff_ratio = min(1.0, 2.0 * lowpass_hz / rate_hz)
+    info = (np.trace(C) * np.eye(3) - C) * scale**2 * n_eff_ratio / max(sigma2, 1e-300)
+    cov = np.linalg.inv(info)
+    return excitation, np.degrees(np.sqrt(np.maximum(np.diag(evecs.T @ cov @ evecs), 0.0)))
+
+
 def align_gt_imu(
     gt: PoseTrajectory,
     imu: ImuSamples,
@@ -199,93 +334,25 @@ def align_gt_imu(
     if len(imu) < 2 or len(gt) < 3:
         raise VimuError(f"too few samples (IMU {len(imu)}, ground truth {len(gt)})", source=imu.name)
     max_gap_ns = int(max_gap_s * 1e9)
-    t_mid, w_gt = angular_velocity_body(gt.t_ns, gt.q_world_body_xyzw)
-    short = np.diff(gt.t_ns) <= max_gap_ns  # an interval across a dropout is not a rate
-    t_mid, w_gt = t_mid[short], w_gt[short]
-    if t_mid.size < 2:
-        raise VimuError("ground truth has no two poses closer than max_gap_s", source=gt.source or gt.body)
-
+    t_mid, w_gt = _gt_rates(gt, max_gap_ns)
     gt_span = (int(t_mid[0]), int(t_mid[-1]))
     imu_span = (int(imu.t_ns[0]), int(imu.t_ns[-1]))
-    max_off_ns = int(max_offset_s * 1e9)
-    best_overlap = min(gt_span[1] + max_off_ns, imu_span[1]) - max(gt_span[0] - max_off_ns, imu_span[0])
-    if best_overlap <= 0:
-        raise VimuError(
-            f"ground truth [{gt_span[0] / 1e9:.3f}, {gt_span[1] / 1e9:.3f}] s and IMU "
-            f"[{imu_span[0] / 1e9:.3f}, {imu_span[1] / 1e9:.3f}] s never overlap, even shifted by "
-            f"±{max_offset_s:g} s (raise max_offset_s if the clocks differ more)",
-            source=imu.name,
-            field="t",
-        )
+    _check_spans(gt_span, imu_span, max_offset_s, imu.name)
 
     period_ns = 1e9 / rate_hz
     lattice = uniform_grid(min(gt_span[0], imu_span[0]), max(gt_span[1], imu_span[1]), rate_hz)
-    count = lattice.size
     A = _to_lattice(t_mid, w_gt, lattice, rate_hz, lowpass_hz, max_gap_ns)
     B = _to_lattice(imu.t_ns, imu.gyro, lattice, rate_hz, lowpass_hz, max_gap_ns)
 
-    # Coarse: speed correlation over all admissible lags.
-    lags, r, n = _masked_pearson(
-        np.linalg.norm(A.values, axis=1), A.valid, np.linalg.norm(B.values, axis=1), B.valid
-    )
-    min_pairs = min_overlap_s * rate_hz
-    admissible = (np.abs(lags) <= max_offset_s * rate_hz) & (n >= min_pairs) & np.isfinite(r)
-    if not admissible.any():
-        raise VimuError(
-            f"ground truth and IMU overlap less than {min_overlap_s:g} s at every offset within "
-            f"±{max_offset_s:g} s (gaps included)",
-            source=imu.name,
-            field="t",
-        )
-    r_adm = np.where(admissible, r, -np.inf)
-    k = int(np.argmax(r_adm))
-    peak = float(r[k])
-    frac = 0.0
-    if 0 < k < r.size - 1 and admissible[k - 1] and admissible[k + 1]:
-        frac = _parabola_peak(r[k - 1], r[k], r[k + 1])
-    coarse_ns = (lags[k] + frac) * period_ns
+    coarse = _coarse_offset(A, B, rate_hz, max_offset_s, min_overlap_s, imu.name)
+    shifted = _Shifted(A, B, lattice, period_ns, min_overlap_s * rate_hz)
+    offset_ns = shifted.refine(coarse.offset_ns)
+    vec_corr = shifted.score(offset_ns)
 
-    # Refinement: vector correlation, IMU lattice signal shifted by a fractional offset.
-    x_s = (lattice - lattice[0]).astype(float)
-
-    def shifted_imu(offset_ns: float) -> tuple[np.ndarray, np.ndarray]:
-        xq = x_s + offset_ns
-        vals = np.stack([np.interp(xq, x_s, B.values[:, j]) for j in range(3)], axis=1)
-        idx = np.clip(np.rint(xq / period_ns).astype(np.int64), 0, count - 1)
-        inside = (xq >= 0) & (xq <= x_s[-1])
-        return vals, inside & B.valid[idx] & B.valid[np.clip(idx + 1, 0, count - 1)] & B.valid[
-            np.clip(idx - 1, 0, count - 1)
-        ]
-
-    def vector_score(offset_ns: float) -> float:
-        b, vb = shifted_imu(offset_ns)
-        m = A.valid & vb
-        if m.sum() < min_pairs:
-            return -np.inf
-        a_c, b_c = A.values[m] - A.values[m].mean(0), b[m] - b[m].mean(0)
-        _, fit, _ = _wahba(b_c, a_c)
-        return fit / float(np.sqrt(np.sum(a_c**2) * np.sum(b_c**2)))
-
-    steps = coarse_ns + np.linspace(-2.0, 2.0, 41) * period_ns
-    scores = np.array([vector_score(s) for s in steps])
-    j = int(np.argmax(scores))
-    frac = _parabola_peak(scores[j - 1], scores[j], scores[j + 1]) if 0 < j < steps.size - 1 else 0.0
-    offset_ns = steps[j] + frac * (steps[1] - steps[0])
-    vec_corr = vector_score(offset_ns)
-
-    # Rotation at the refined offset, with one pass of outlier rejection.
-    b_all, vb = shifted_imu(offset_ns)
+    b_all, vb = shifted.imu(offset_ns)
     m = A.valid & vb
     a, b = A.values[m], b_all[m]
-    keep = np.ones(a.shape[0], dtype=bool)
-    for _ in range(2):
-        a_mean, b_mean = a[keep].mean(0), b[keep].mean(0)
-        R, _, scale = _wahba(b[keep] - b_mean, a[keep] - a_mean)
-        bias = b_mean - scale * R @ a_mean
-        resid = np.linalg.norm(b - bias - scale * (a @ R.T), axis=1)
-        med = np.median(resid[keep])
-        mad = 1.4826 * np.median(np.abs(resid[keep] - med))
-        keep = resid <= med + 5.0 * max(mad, 1e-12)
+    R, scale, bias, keep = _robust_rotation(a, b)
     a_k, b_k = a[keep], b[keep] - bias
     pred = scale * (a_k @ R.T)
     resid_vec = b_k - pred
@@ -298,29 +365,14 @@ def align_gt_imu(
     )
     angles = np.degrees(np.arccos(np.clip(cosang[turning], -1.0, 1.0)))
     speed_ratio = float(np.linalg.norm(b_k[turning], axis=1).sum() / speed_gt[turning].sum())
-
-    # Excitation and rotation uncertainty: small-angle Wahba information (tr(C)I − C)·s²/σ²,
-    # with σ² the per-axis residual variance and N reduced by the filter's correlation time.
-    a_c = a_k - a_k.mean(0)
-    C = a_c.T @ a_c
-    evals, evecs = np.linalg.eigh(C)
-    order = np.argsort(evals)[::-1]
-    evals, evecs = evals[order], evecs[:, order]
-    excitation = np.sqrt(np.maximum(evals, 0.0) / a_c.shape[0])
-    if excitation[-1] <= 0 or excitation[0] < 1e-3:
-        raise VimuError("the ground truth barely rotates: nothing to align", source=gt.source or gt.body)
-    sigma2 = float(np.mean(resid_vec**2))
-    n_eff_ratio = min(1.0, 2.0 * lowpass_hz / rate_hz)
-    info = (np.trace(C) * np.eye(3) - C) * scale**2 * n_eff_ratio / max(sigma2, 1e-300)
-    cov = np.linalg.inv(info)
-    sigma_deg = np.degrees(np.sqrt(np.maximum(np.diag(evecs.T @ cov @ evecs), 0.0)))
+    excitation, sigma_deg = _rotation_sigma(a_k, resid_vec, scale, rate_hz, lowpass_hz, gt.source or gt.body)
 
     rot = Rotation.from_matrix(R)
     overlap_ns = float(a.shape[0]) * period_ns
     return GtImuAlignment(
         offset_gt_imu_s=float(offset_ns) * 1e-9,
-        offset_coarse_s=float(coarse_ns) * 1e-9,
-        speed_correlation=peak,
+        offset_coarse_s=float(coarse.offset_ns) * 1e-9,
+        speed_correlation=coarse.peak,
         vector_correlation=float(vec_corr),
         R_imu_gt=R,
         q_imu_gt_xyzw=rot.as_quat(),
@@ -338,6 +390,6 @@ def align_gt_imu(
         overlap_s=overlap_ns * 1e-9,
         gt_frame=gt.body,
         imu_frame=imu.frame,
-        lag_s=lags[admissible] / rate_hz,
-        lag_correlation=r[admissible],
+        lag_s=coarse.lags[coarse.admissible] / rate_hz,
+        lag_correlation=coarse.r[coarse.admissible],
     )
