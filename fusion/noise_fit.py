@@ -232,55 +232,34 @@ def _slope_method(taus: np.ndarray, adev: np.ndarray, units: dict[str, str]) -> 
     return out
 
 
-def fit_noise(
-    allan: AllanResult,
-    channel: str | int,
-    *,
-    unit: str | None = None,
-    terms: tuple[str, ...] = DEFAULT_TERMS,
-    quantization: bool = False,
-    ramp: bool = False,
-    max_tau_fraction: float = 0.1,
-    max_iterations: int = 20,
-) -> NoiseFit:
-    """Fit the IEEE 952 model to one channel of ``allan`` (white + flicker + walk by default).
-
-    ``quantization``/``ramp`` add the Q and R terms. ``unit`` is the channel's unit, inferred
-    from vimu's names (``gx``… rad/s, ``ax``… m/s²) when omitted.
-    """
-    c = allan.channel(channel) if isinstance(channel, str) else int(channel)
-    name = allan.channels[c]
-    signal_unit = unit or signal_unit_of(name)
-    units = units_for(signal_unit)
+def _active_terms(terms: tuple[str, ...], quantization: bool, ramp: bool) -> tuple[str, ...]:
     wanted = set(terms) | ({"quantization"} if quantization else set()) | ({"ramp"} if ramp else set())
-    active = tuple(t for t in TERMS if t in wanted)
     unknown = set(terms) - set(TERMS)
     if unknown:
         raise VimuError(f"unknown noise terms {sorted(unknown)}; choose from {TERMS}", field="terms")
-    if not 0 < max_tau_fraction <= 0.5:
-        raise VimuError("max_tau_fraction must be in (0, 0.5]", field="max_tau_fraction")
-    tau_max = max_tau_fraction * allan.duration_s
-    sel = allan.taus <= tau_max
-    if sel.sum() < len(active) + 2:
-        raise VimuError(
-            f"only {int(sel.sum())} τ values up to {tau_max:.3g} s (T/{1 / max_tau_fraction:g}) for "
-            f"{len(active)} terms: the record ({allan.duration_s:.3g} s) is too short to fit",
-            source=allan.source,
-            field=name,
-        )
-    taus, m = allan.taus[sel], allan.m[sel]
-    avar = allan.adev[sel, c] ** 2
-    A_all = basis(taus)
-    cols = [TERMS.index(t) for t in active]
-    A = A_all[:, cols]
+    return tuple(t for t in TERMS if t in wanted)
 
+
+def _weighted_fit(
+    A: np.ndarray,
+    avar: np.ndarray,
+    alpha: np.ndarray,
+    m: np.ndarray,
+    n_samples: int,
+    active: tuple[str, ...],
+    max_iterations: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Iteratively reweighted NNLS: σ of each Allan variance from the model's own EDF, the noise
+    type at each τ from the term that dominates the model there.
+
+    Returns (squared coefficients (k,), model AVAR, α per τ, EDF per τ, iterations)."""
     model = avar.copy()
-    alpha = allan.alpha[sel, c].copy()
-    coef = np.zeros(len(cols))
+    alpha = alpha.copy()
+    coef = np.zeros(A.shape[1])
     iteration = 0
     while iteration < max_iterations:
         iteration += 1
-        edf = edf_greenhall(alpha, m, allan.n_samples + 1)
+        edf = edf_greenhall(alpha, m, n_samples + 1)
         sd = _scale(model, avar) * np.sqrt(2.0 / edf)
         new, _ = _nnls_fit(A, avar, sd)
         converged = np.allclose(new, coef, rtol=1e-6, atol=0)
@@ -290,14 +269,14 @@ def fit_noise(
         alpha = np.array([_ALPHA[active[j]] for j in np.argmax(contrib, axis=1)])
         if converged:
             break
+    return coef, model, alpha, edf_greenhall(alpha, m, n_samples + 1), iteration
 
-    edf = edf_greenhall(alpha, m, allan.n_samples + 1)
-    sd = _scale(model, avar) * np.sqrt(2.0 / edf)
-    resid = (avar - model) / sd
+
+def _coefficient_std(A: np.ndarray, coef: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Standard errors (k,) of the squared coefficients from the weighted normal equations (NaN
+    for a coefficient at zero or a singular system)."""
+    std_sq = np.full(coef.size, np.nan)
     positive = coef > 0
-    dof = max(int(sel.sum()) - int(positive.sum()), 1)
-    reduced_chi2 = float(resid @ resid / dof)
-    std_sq = np.full(len(cols), np.nan)
     if positive.any():
         Aw = A[:, positive] / sd[:, None]
         try:
@@ -305,9 +284,18 @@ def fit_noise(
             std_sq[positive] = np.sqrt(np.clip(np.diag(cov), 0, None))
         except np.linalg.LinAlgError:
             pass
+    return std_sq
 
-    contrib = A * coef
-    dominant = np.argmax(contrib, axis=1)
+
+def _coefficients(
+    active: tuple[str, ...],
+    coef: np.ndarray,
+    std_sq: np.ndarray,
+    dominant: np.ndarray,
+    tau_last: float,
+    units: dict[str, str],
+) -> dict[str, Coefficient]:
+    """Each term identified (dominates somewhere and is significant), or not, with the reason."""
     coefficients: dict[str, Coefficient] = {}
     for t in TERMS:
         if t not in active:
@@ -328,7 +316,7 @@ def fit_noise(
         if sq == 0:
             why = "fitted to zero"
         elif not dominates:
-            why = f"never dominates the model for τ ≤ {taus[-1]:.3g} s"
+            why = f"never dominates the model for τ ≤ {tau_last:.3g} s"
         else:
             why = f"not significant ({sq:.3g} ± {se_sq:.2g} for the square)"
         note = f"not identified: {why}"
@@ -337,30 +325,101 @@ def fit_noise(
         if sq > 0:
             note += f"; the fitted {value:.3g} {units[t]} is at most an upper bound"
         coefficients[t] = Coefficient(t, None, units[t], se, identified=False, note=note)
+    return coefficients
 
-    squared = np.zeros(len(TERMS))
-    for j, col in enumerate(cols):
-        squared[col] = coef[j]
 
+def _bands(
+    allan: AllanResult,
+    c: int,
+    sel: np.ndarray,
+    edf: np.ndarray,
+    alpha: np.ndarray,
+    cols: list[int],
+    coef,
+    active,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(EDF, α, CI low, CI high) at every τ of ``allan``: beyond the fitted range the noise type
+    comes from the model's dominant term as well (for the plotted bands)."""
     full_edf = np.full(allan.taus.size, np.nan)
     full_edf[sel] = edf
     full_alpha = np.zeros(allan.taus.size, dtype=int)
     full_alpha[sel] = alpha
-    # EDF beyond the fitted range from the model's dominant term as well (for the plotted bands).
     rest = ~sel
     if rest.any():
         contrib_rest = basis(allan.taus[rest])[:, cols] * coef
         full_alpha[rest] = [_ALPHA[active[j]] for j in np.argmax(contrib_rest, axis=1)]
         full_edf[rest] = edf_greenhall(full_alpha[rest], allan.m[rest], allan.n_samples + 1)
     low, high = chi2_interval(allan.adev[:, c], full_edf, allan.confidence)
+    return full_edf, full_alpha, low, high
 
-    # A term alone cannot exceed the measured Allan variance at any τ. Its coefficient is
-    # bounded by the tightest one-sided chi-square upper limit over the fitted points, each at
-    # level 1 − 0.05/points (Bonferroni): the bound holds with ≥ 95 % confidence jointly,
-    # whether or not the term is identified (Kalibr and VIO need a number for an unresolved walk).
-    level = 0.05 / int(sel.sum())
-    upper_var = allan.adev[sel, c] ** 2 * edf / stats.chi2.ppf(level, edf)
-    bound_sq = np.min(upper_var[:, None] / A_all, axis=0)
+
+def _upper_bounds(avar_points: np.ndarray, edf: np.ndarray, A_all: np.ndarray) -> np.ndarray:
+    """Per-term bound on the squared coefficient (len(TERMS),).
+
+    A term alone cannot exceed the measured Allan variance at any τ. Its coefficient is bounded
+    by the tightest one-sided chi-square upper limit over the fitted points, each at level
+    1 − 0.05/points (Bonferroni): the bound holds with ≥ 95 % confidence jointly, whether or not
+    the term is identified (Kalibr and VIO need a number for an unresolved walk)."""
+    level = 0.05 / avar_points.size
+    upper_var = avar_points * edf / stats.chi2.ppf(level, edf)
+    return np.min(upper_var[:, None] / A_all, axis=0)
+
+
+def fit_noise(
+    allan: AllanResult,
+    channel: str | int,
+    *,
+    unit: str | None = None,
+    terms: tuple[str, ...] = DEFAULT_TERMS,
+    quantization: bool = False,
+    ramp: bool = False,
+    max_tau_fraction: float = 0.1,
+    max_iterations: int = 20,
+) -> NoiseFit:
+    """Fit the IEEE 952 model to one channel of ``allan`` (white + flicker + walk by default).
+
+    ``quantization``/``ramp`` add the Q and R terms. ``unit`` is the channel's unit, inferred
+    from vimu's names (``gx``… rad/s, ``ax``… m/s²) when omitted. Steps: the fitted τ range
+    (τ ≤ ``max_tau_fraction`` T), reweighted NNLS, standard errors, identification of each term,
+    confidence bands, upper bounds.
+    """
+    c = allan.channel(channel) if isinstance(channel, str) else int(channel)
+    name = allan.channels[c]
+    signal_unit = unit or signal_unit_of(name)
+    units = units_for(signal_unit)
+    active = _active_terms(terms, quantization, ramp)
+    if not 0 < max_tau_fraction <= 0.5:
+        raise VimuError("max_tau_fraction must be in (0, 0.5]", field="max_tau_fraction")
+    tau_max = max_tau_fraction * allan.duration_s
+    sel = allan.taus <= tau_max
+    if sel.sum() < len(active) + 2:
+        raise VimuError(
+            f"only {int(sel.sum())} τ values up to {tau_max:.3g} s (T/{1 / max_tau_fraction:g}) for "
+            f"{len(active)} terms: the record ({allan.duration_s:.3g} s) is too short to fit",
+            source=allan.source,
+            field=name,
+        )
+    taus, m = allan.taus[sel], allan.m[sel]
+    avar = allan.adev[sel, c] ** 2
+    A_all = basis(taus)
+    cols = [TERMS.index(t) for t in active]
+    A = A_all[:, cols]
+
+    coef, model, alpha, edf, iteration = _weighted_fit(
+        A, avar, allan.alpha[sel, c], m, allan.n_samples, active, max_iterations
+    )
+    sd = _scale(model, avar) * np.sqrt(2.0 / edf)
+    resid = (avar - model) / sd
+    dof = max(int(sel.sum()) - int((coef > 0).sum()), 1)
+    reduced_chi2 = float(resid @ resid / dof)
+    std_sq = _coefficient_std(A, coef, sd)
+    coefficients = _coefficients(active, coef, std_sq, np.argmax(A * coef, axis=1), taus[-1], units)
+
+    squared = np.zeros(len(TERMS))
+    for j, col in enumerate(cols):
+        squared[col] = coef[j]
+    full_edf, full_alpha, low, high = _bands(allan, c, sel, edf, alpha, cols, coef, active)
+    bound_sq = _upper_bounds(allan.adev[sel, c] ** 2, edf, A_all)
     coefficients = {
         t: replace(coef_t, upper_bound=float(np.sqrt(bound_sq[TERMS.index(t)])))
         for t, coef_t in coefficients.items()
