@@ -30,3 +30,21 @@ def magpie_dir() -> Path:
 def euroc_dir() -> Path:
     """../shared/data/euroc_v101_micro: EuRoC V1_01 excerpt (ASL layout)."""
     return _shared("euroc_v101_micro")
+
+
+@pytest.fixture(scope="session")
+def hallway_20s():
+    """The 20 s rendered hallway (seed 0: 2 s still, 2 s accelerating, then cruising) and its
+    five-IMU virtual source, built once for the acceptance tests that start VIO on it."""
+    import warnings
+
+    from vimu.datasets.synth.sequence import SynthConfig, synthesize
+    from vimu.vio.imu_source import VirtualImu
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the virtual IMU's unobservable-axis notice
+        syn = synthesize(SynthConfig(preset="hallway", duration_s=20.0, seed=0))
+        source = VirtualImu.from_sequence(
+            syn.sequence, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration"
+        )
+    return syn, source

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import yaml
 
 from vimu.main import main
 
 
+@pytest.mark.slow
 def test_demo_short_hallway(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--duration", "8", "--no-progress"]) == 0

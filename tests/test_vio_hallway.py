@@ -17,6 +17,8 @@ from vimu.vio.config import resolve
 from vimu.vio.imu_source import VirtualImu
 from vimu.vio.pipeline import run_vio
 
+pytestmark = pytest.mark.slow
+
 
 def test_virtual_imu_vio_within_half_a_percent_of_the_path():
     seq = synthesize(SynthConfig(preset="hallway", duration_s=60.0, seed=3, camera_rate_hz=20.0)).sequence

@@ -3,36 +3,25 @@
 The 20 s hallway stands still for 2 s and then accelerates to cruise speed over 2 s; windows
 ending at 3.5 s start the VIO mid-motion while accelerating, where the mean specific force is
 tilted away from gravity. Truth is the synthetic motion itself (the IMU source's origin).
+The sequence and its virtual source are the session fixture ``hallway_20s`` (tests/conftest.py).
 """
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
-from vimu.datasets.synth.sequence import SynthConfig, synthesize
 from vimu.eval.metrics import evaluate
 from vimu.eval.trajectory import to_evo
 from vimu.vio.backend import BackendParams, noise_used
 from vimu.vio.frontend import FrontEnd
-from vimu.vio.imu_source import VirtualImu
 from vimu.vio.pipeline import run_vio
 from vimu.vio.vialign import AlignmentFailed, align
 
 START_S = 3.5  # accelerating: 1.5 s into the 2 s ramp
 
 
-@pytest.fixture(scope="module")
-def hallway():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the virtual IMU's unobservable-axis notice
-        syn = synthesize(SynthConfig(preset="hallway", duration_s=20.0, seed=0))
-        source = VirtualImu.from_sequence(
-            syn.sequence, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration"
-        )
-    return syn, source
+pytestmark = pytest.mark.slow
 
 
 def _truth(syn, source, t_ns: np.ndarray):
@@ -50,8 +39,8 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
 
 
-def test_alignment_recovers_gravity_speed_and_scale_while_accelerating(hallway):
-    syn, source = hallway
+def test_alignment_recovers_gravity_speed_and_scale_while_accelerating(hallway_20s):
+    syn, source = hallway_20s
     seq = syn.sequence
     cam, model = seq.cameras["cam0"], seq.require_camera_model("cam0")
     t0 = cam.t_ns[0] + int(START_S * 1e9)
@@ -86,8 +75,8 @@ def _ate(seq, result, from_ns: int) -> tuple[float, float]:
     return m.ape_trans_m.rmse, m.ate_rmse_pct_of_path
 
 
-def test_vio_started_while_accelerating_matches_the_stationary_start(hallway):
-    syn, source = hallway
+def test_vio_started_while_accelerating_matches_the_stationary_start(hallway_20s):
+    syn, source = hallway_20s
     seq = syn.sequence
     from_ns = int(seq.cameras["cam0"].t_ns[0] + START_S * 1e9) - 1
     with pytest.warns(UserWarning, match="initialized by visual-inertial alignment"):
@@ -103,9 +92,9 @@ def test_vio_started_while_accelerating_matches_the_stationary_start(hallway):
     assert pct_moving <= 1.0, pct_moving
 
 
-def test_frozen_camera_falls_back_with_the_reason(hallway):
+def test_frozen_camera_falls_back_with_the_reason(hallway_20s):
     """The IMU accelerates but the window's images do not move: no parallax, no alignment."""
-    syn, source = hallway
+    syn, source = hallway_20s
     cam = syn.sequence.cameras["cam0"]
     i0 = int(np.searchsorted(cam.t_ns, cam.t_ns[0] + int(START_S * 1e9)))
     frozen = cam.image(i0 - 40)
@@ -123,8 +112,8 @@ def test_frozen_camera_falls_back_with_the_reason(hallway):
     assert len(result.trajectory) > 2
 
 
-def test_align_refuses_a_window_without_motion(hallway):
-    syn, source = hallway
+def test_align_refuses_a_window_without_motion(hallway_20s):
+    syn, source = hallway_20s
     seq = syn.sequence
     cam, model = seq.cameras["cam0"], seq.require_camera_model("cam0")
     still = np.flatnonzero(
