@@ -397,19 +397,7 @@ def test_bad_frames_are_clear_errors():
     assert rgb.n_inliers == rgb.n_tracked > 150
 
 
-def test_params_from_mapping():
-    assert FrontEndParams.from_mapping({"max_features": 120}).max_features == 120
-    p = FrontEndParams.from_mapping(
-        {"max_features": "150", "fb_threshold_px": "0.8", "verify_against_keyframe": "false"}
-    )
-    assert (p.max_features, p.fb_threshold_px, p.verify_against_keyframe) == (150, 0.8, False)
-    assert FrontEndParams.from_mapping({"kf_min_parallax_px": 12}).kf_min_parallax_px == 12.0
-    for key, value in (("max_features", "many"), ("max_features", 1.5), ("verify_against_keyframe", "maybe")):
-        with pytest.raises(VimuError) as err:
-            FrontEndParams.from_mapping({key: value})
-        assert err.value.field == key
-    with pytest.raises(VimuError, match="max_featurez"):
-        FrontEndParams.from_mapping({"max_featurez": 120})
+def test_params_are_validated():
     with pytest.raises(VimuError) as err:
         FrontEndParams(klt_window=20)
     assert err.value.field == "klt_window"

@@ -93,8 +93,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -183,40 +182,6 @@ class FrontEndParams:
             )
         if self.klt_window % 2 != 1:
             raise VimuError(f"must be odd, got {self.klt_window}", source="front end", field="klt_window")
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, object]) -> FrontEndParams:
-        """From a config mapping (e.g. a run YAML's ``frontend:`` block or ``--set`` strings).
-
-        Values are converted to each field's type (``"0.5"`` → 0.5, ``"true"`` → True); unknown
-        keys and unconvertible values are errors naming the key."""
-        defaults = cls()
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise VimuError(
-                f"unknown front-end parameter(s) {unknown}; known: {sorted(known)}", source="front end"
-            )
-        return cls(**{k: _convert(v, type(getattr(defaults, k)), k) for k, v in values.items()})
-
-
-def _convert(value: object, kind: type, name: str) -> object:
-    if isinstance(value, kind) and not (kind is int and isinstance(value, bool)):
-        return value
-    text = str(value).strip().lower()
-    try:
-        if kind is bool:
-            if text not in ("true", "false", "1", "0", "yes", "no"):
-                raise ValueError(text)
-            return text in ("true", "1", "yes")
-        if kind is int:
-            as_float = float(text)
-            if as_float != int(as_float):
-                raise ValueError(text)
-            return int(as_float)
-        return kind(value) if kind is str else kind(text)
-    except ValueError:
-        raise VimuError(f"expected {kind.__name__}, got {value!r}", source="front end", field=name) from None
 
 
 @dataclass
