@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from vimu.core.errors import VimuError
 from vimu.datasets.synth.sequence import Mounted, SynthConfig, build_motion, synthesize, write_synthetic
 from vimu.datasets.synth.world import PLANE_AXES, hallway_geometry, realsense_color_camera
+from vimu.eval.synth_plot import plot_floorplan
 from vimu.fusion.motion import ground_robot, hallway_loop
 from vimu.main import main
 
@@ -98,7 +99,7 @@ def test_short_sequence_writes_and_reads_back_identical(tmp_path):
 
     config = SynthConfig(duration_s=3.0, camera_rate_hz=4.0, seed=5)
     out = tmp_path / "seq"
-    summary = write_synthetic(config, out, bag=True, ros2=True, progress=False)
+    summary = write_synthetic(config, out, bag=True, ros2=True, progress=False, floorplan=plot_floorplan)
     ref = synthesize(config).sequence  # deterministic: the same config re-renders the same pixels
     cam = ref.cameras["cam0"]
     assert summary["frames"] == len(cam) == 13

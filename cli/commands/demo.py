@@ -61,6 +61,7 @@ def _announce(source) -> None:
 def run(args: argparse.Namespace) -> int:
     from vimu.datasets.synth.sequence import SynthConfig, write_synthetic
     from vimu.eval import evaluate_runs
+    from vimu.eval.synth_plot import plot_floorplan
     from vimu.runs import load_sequence, run_configuration
     from vimu.vio.config import load
 
@@ -71,7 +72,10 @@ def run(args: argparse.Namespace) -> int:
     data = out / "data"
     print(f"[1/3] rendering the synthetic hallway ({args.duration:g} s, seed {args.seed}) into {data}")
     write_synthetic(
-        SynthConfig(preset="hallway", duration_s=args.duration, seed=args.seed), data, progress=progress
+        SynthConfig(preset="hallway", duration_s=args.duration, seed=args.seed),
+        data,
+        progress=progress,
+        floorplan=plot_floorplan,
     )
 
     (out / "configs").mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from vimu.core.errors import VimuError
 from vimu.datasets.synth.semi import semi_synthetic
 from vimu.datasets.synth.sequence import PRESETS, SynthConfig, write_folder, write_synthetic
+from vimu.eval.synth_plot import plot_floorplan
 from vimu.fusion.presets import PRESETS as IMU_PRESETS
 
 
@@ -71,7 +72,7 @@ def run(args) -> int:
             pixel_noise=args.pixel_noise,
             reference=args.reference_imu,
         )
-        summary = write_folder(syn, args.out, bag=args.bag, ros2=args.ros2)
+        summary = write_folder(syn, args.out, bag=args.bag, ros2=args.ros2, floorplan=plot_floorplan)
         a, g = syn.settings["alignment"], syn.settings["gravity_check_deg"]
         print(
             f"aligned {args.reference_imu} to the ground truth: offset {a['offset_gt_imu_s'] * 1e3:+.1f} ms, "
@@ -91,7 +92,7 @@ def run(args) -> int:
             pixel_noise=args.pixel_noise,
             ideal_clocks=args.ideal_clocks,
         )
-        summary = write_synthetic(config, args.out, bag=args.bag, ros2=args.ros2)
+        summary = write_synthetic(config, args.out, bag=args.bag, ros2=args.ros2, floorplan=plot_floorplan)
     f = summary["features_per_frame"]
     print(
         f"wrote {args.out}: {summary['frames']} frames, "

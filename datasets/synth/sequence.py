@@ -10,6 +10,7 @@ summary, a floor-plan plot and optionally ROS bags::
     OUT/kalibr_imu_chain.yaml             the IMUs as simulated (geometry, intrinsics, noise)
     OUT/camchain.yaml                     cam0 intrinsics, distortion and T_cam_imu (imu0 = body)
     OUT/synth.json, OUT/floorplan.png     resolved configuration, counts, feature statistics
+                                          (the plan when a ``floorplan`` plotter is given)
     OUT/sequence.bag                      (--bag) the RealSense-like topics, ROS1
     OUT/sequence_ros2/                    (--ros2) the same as a ROS2 (Humble) mcap bag
 
@@ -22,6 +23,7 @@ mounted motion.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from os import PathLike
 from pathlib import Path
@@ -283,41 +285,25 @@ def synthesize(config: SynthConfig, *, world: World | None = None, progress: boo
     return Synthetic(seq, world, frames, asdict(config), motion)
 
 
+# Draws the floor plan: (png path, world, ground truth, title). Plotting lives in vimu.eval.
+FloorPlan = Callable[[Path, World, PoseTrajectory, str], object]
+
+
 def _path_length(traj: PoseTrajectory) -> float:
     return float(np.linalg.norm(np.diff(traj.p_world_body, axis=0), axis=1).sum())
 
 
-def _floorplan(path: Path, world: World, traj: PoseTrajectory, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 6))
-    floor = min(r.coord for r in world.rects if r.kind == "floor")
-    for r in world.rects:
-        if r.axis == 2 or r.lo[1] > floor + 0.5:
-            continue  # floors, ceilings, tops, lintels: the plan shows what stands on the floor
-        c = r.corners()
-        color = {"wall": "0.2", "door": "tab:brown", "box": "tab:orange", "pillar": "tab:gray"}[r.kind]
-        ax.plot(c[:2, 0], c[:2, 1], color=color, lw=1.5 if r.kind == "wall" else 1.0)
-    p = traj.p_world_body
-    ax.plot(p[:, 0], p[:, 1], color="tab:blue", lw=1.2, label=f"{traj.body} path")
-    ax.plot(*p[0, :2], "o", color="tab:green", label="start")
-    ax.set_aspect("equal")
-    ax.set_xlabel("world x [m]")
-    ax.set_ylabel("world y [m]")
-    ax.set_title(title)
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def write_folder(
-    syn: Synthetic, out_dir: str | PathLike, *, bag: bool = False, ros2: bool = False, progress: bool = True
+    syn: Synthetic,
+    out_dir: str | PathLike,
+    *,
+    bag: bool = False,
+    ros2: bool = False,
+    progress: bool = True,
+    floorplan: FloorPlan | None = None,
 ) -> dict:
-    """Write ``syn`` to ``out_dir`` (layout in the module docstring), rendering as it goes.
+    """Write ``syn`` to ``out_dir`` (layout in the module docstring), rendering as it goes;
+    ``floorplan`` (e.g. ``vimu.eval.synth_plot.plot_floorplan``) draws ``floorplan.png``.
 
     Returns the summary also written to ``synth.json``: the settings, counts, path length, and
     the goodFeaturesToTrack count (maxCorners 1000, quality 0.01, distance 7) of every frame."""
@@ -363,7 +349,8 @@ def write_folder(
             write_bag(written, out / "sequence_ros2", ros=2, storage="mcap", progress=progress)
             summary["ros2_bag"] = "sequence_ros2"
     title = f"{summary['path_length_m']:.1f} m in {gt.duration_s:.1f} s"
-    _floorplan(out / "floorplan.png", syn.world, gt, f"{seq.metadata.get('generator', 'vimu')}: {title}")
+    if floorplan is not None:
+        floorplan(out / "floorplan.png", syn.world, gt, f"{seq.metadata.get('generator', 'vimu')}: {title}")
     (out / "synth.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
@@ -375,9 +362,11 @@ def write_synthetic(
     bag: bool = False,
     ros2: bool = False,
     progress: bool = True,
+    floorplan: FloorPlan | None = None,
 ) -> dict:
     """Synthesize ``config`` and write it to ``out_dir`` (see :func:`write_folder`)."""
     out = Path(out_dir)
     if out.exists() and any(out.iterdir()):  # fail before simulating anything
         raise VimuError("output folder exists and is not empty; choose a new one", source=out)
-    return write_folder(synthesize(config, progress=progress), out, bag=bag, ros2=ros2, progress=progress)
+    syn = synthesize(config, progress=progress)
+    return write_folder(syn, out, bag=bag, ros2=ros2, progress=progress, floorplan=floorplan)
