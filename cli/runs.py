@@ -36,12 +36,19 @@ def _imu_chain(config: RunConfig) -> Path | None:
 
 
 def load_sequence(config: RunConfig, *, progress: bool = True) -> Sequence:
-    """Read the configured dataset (``asl`` folder, ``magpie`` drive or ROS ``bag``)."""
+    """Read the configured dataset (``asl`` folder, ``magpie`` drive, ``dso`` folder or ROS ``bag``;
+    ``auto`` detects which)."""
+    from vimu.datasets.detect import resolve_format
     from vimu.datasets.kalibr import read_imu_chain
 
-    path, fmt = config.dataset_path, config.dataset_format
+    path = config.dataset_path
     if not path.exists():
         raise VimuError("dataset not found", source=path, field="dataset.path")
+    fmt = resolve_format(path, config.dataset_format)
+    if fmt == "dso":
+        from vimu.datasets.dso import read_dso
+
+        return read_dso(path)
     chain = _imu_chain(config)
     if fmt == "magpie":
         from vimu.datasets.magpie import read_magpie

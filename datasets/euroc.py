@@ -36,6 +36,7 @@ from tqdm import tqdm
 from vimu.core.errors import VimuError
 from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
 from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
+from vimu.core.yamlfile import load_yaml_text
 from vimu.datasets.camchain import distortion_model_name, homogeneous, split_homogeneous
 from vimu.datasets.imu_csv import read_imu_csv
 from vimu.datasets.tum import read_tum, write_tum
@@ -61,10 +62,7 @@ def _is_float(text: str) -> bool:
 def load_sensor_yaml(path: Path) -> dict:
     """A ``sensor.yaml`` as a dict; EuRoC's ``%YAML:1.0`` directive lines are dropped."""
     text = "\n".join(line for line in path.read_text().splitlines() if not line.startswith("%YAML"))
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise VimuError(f"not valid YAML ({str(err).splitlines()[0]})", source=path) from None
+    doc = load_yaml_text(text, path)
     if not isinstance(doc, dict):
         raise VimuError("expected a mapping", source=path)
     return doc

@@ -5,7 +5,7 @@ Schema (every key but ``dataset.path`` and ``imu_source`` has a default)::
     name: virtual5                      # optional label for reports
     dataset:
       path: /data/hallway               # folder (asl, magpie) or bag file
-      format: asl                       # asl | magpie | bag
+      format: auto                      # auto (detected) | asl | magpie | dso | bag
       camera: cam0                      # camera stream to use (ignored without images)
       imu_chain: null                   # Kalibr IMU chain (default: kalibr_imu_chain.yaml in or beside it)
     imu_source:
@@ -40,11 +40,11 @@ from vimu.vio.backend import BackendParams
 from vimu.vio.frontend import FrontEndParams
 from vimu.vio.imu_source import parse_noise
 
-FORMATS = ("asl", "magpie", "bag")
+FORMATS = ("auto", "asl", "magpie", "dso", "bag")
 
 DEFAULTS: dict[str, Any] = {
     "name": None,
-    "dataset": {"path": None, "format": "asl", "camera": "cam0", "imu_chain": None},
+    "dataset": {"path": None, "format": "auto", "camera": "cam0", "imu_chain": None},
     "imu_source": None,
     "noise": "allan",
     "init": {"window_s": 1.0, "align_window_s": 2.0},

@@ -1,0 +1,73 @@
+"""Which dataset layout a path holds: ``asl``, ``magpie``, ``dso`` or ``bag``.
+
+``detect_format`` looks only at file names (nothing is parsed), so it is cheap and never fails;
+``resolve_format`` turns a configured format (``auto`` or a name) into the one to read, and
+refuses a configured format the path does not hold when another one fits, naming that one.
+"""
+
+from __future__ import annotations
+
+import re
+from os import PathLike
+from pathlib import Path
+
+from vimu.core.errors import VimuError
+from vimu.datasets.dso import looks_like_dso
+
+FORMATS = ("asl", "magpie", "dso", "bag")
+BAG_SUFFIXES = (".bag", ".db3", ".mcap")
+_EXPECTS = {
+    "asl": "mav0/ with camK/data.csv or imuK/data.csv (EuRoC/ASL)",
+    "magpie": "imuK.csv files (MagPIE drive)",
+    "dso": "imu.txt or camK/times.txt (TUM-VI/DSO layout)",
+    "bag": "a .bag, .db3 or .mcap file, or a ROS2 bag folder with metadata.yaml",
+}
+
+
+def _looks_like_asl(path: Path) -> bool:
+    root = path / "mav0" if (path / "mav0").is_dir() else path
+    return any(root.glob("*/data.csv"))
+
+
+def _looks_like_magpie(path: Path) -> bool:
+    return any(re.fullmatch(r"imu\d+\.csv", p.name) for p in path.iterdir())
+
+
+def detect_format(path: str | PathLike) -> str | None:
+    """The layout at ``path`` (one of ``FORMATS``), or None when none fits."""
+    path = Path(path)
+    if path.is_file():
+        return "bag" if path.suffix in BAG_SUFFIXES else None
+    if not path.is_dir():
+        return None
+    if (path / "metadata.yaml").is_file() and any(p.suffix in BAG_SUFFIXES for p in path.iterdir()):
+        return "bag"
+    if looks_like_dso(path):
+        return "dso"
+    if _looks_like_asl(path):
+        return "asl"
+    if _looks_like_magpie(path):
+        return "magpie"
+    return None
+
+
+def resolve_format(path: str | PathLike, configured: str, *, field: str = "dataset.format") -> str:
+    """``configured`` if the path holds it (or nothing recognisable), the detected one for ``auto``."""
+    found = detect_format(path)
+    if configured == "auto":
+        if found is None:
+            expected = "; ".join(f"{k}: {v}" for k, v in _EXPECTS.items())
+            raise VimuError(f"no known dataset layout here (expected {expected})", source=path, field=field)
+        return found
+    if configured not in FORMATS:
+        raise VimuError(
+            f"unknown format {configured!r} (auto, {', '.join(FORMATS)})", source=path, field=field
+        )
+    if found is not None and found != configured:
+        raise VimuError(
+            f"is set to {configured!r}, but the path holds no {_EXPECTS[configured]}; it holds "
+            f"{_EXPECTS[found]}: set format: {found} (or auto)",
+            source=path,
+            field=field,
+        )
+    return configured
