@@ -21,6 +21,7 @@ COMMANDS: tuple[str, ...] = (
     "synth",
     "align-gt",
     "run",
+    "export",
     "demo",
 )
 

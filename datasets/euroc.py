@@ -24,6 +24,8 @@ vimu writes a few extra keys that other readers ignore: ``vimu_calibration`` in 
 
 from __future__ import annotations
 
+import os
+import shutil
 from collections.abc import Mapping
 from os import PathLike
 from pathlib import Path
@@ -402,11 +404,22 @@ def _to_bgr(image: np.ndarray) -> np.ndarray:
     return image
 
 
-def write_asl(sequence: Sequence, out_dir: str | PathLike, *, progress: bool = True) -> Path:
+def _link_or_copy(src: Path, dst: Path) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:  # another file system, or links not allowed
+        shutil.copyfile(src, dst)
+
+
+def write_asl(
+    sequence: Sequence, out_dir: str | PathLike, *, progress: bool = True, link_images: bool = False
+) -> Path:
     """Write ``sequence`` as an EuRoC/ASL folder ``out_dir/mav0`` (lossless PNG, exact stamps).
 
     Cameras keep their names (``cam0``...), IMUs their names (``imu0``... or e.g. ``virtual``);
     ground truth goes to ``state_groundtruth_estimate0/groundtruth_tum.txt`` (TUM, exact ns).
+    With ``link_images``, frames that are PNG files already (a folder reader's loader) are
+    hard-linked (or copied) instead of decoded and encoded again.
     Returns the ``mav0`` path. Refuses to write into a non-empty ``mav0``.
     """
     mav0 = Path(out_dir) / "mav0"
@@ -418,7 +431,11 @@ def write_asl(sequence: Sequence, out_dir: str | PathLike, *, progress: bool = T
         folder = mav0 / name
         (folder / "data").mkdir(parents=True)
         names = [f"{t}.png" for t in cam.t_ns.tolist()]
+        files = getattr(cam.images, "paths", None) if link_images else None
         for i in tqdm(range(len(cam)), desc=f"writing {name}", unit="frame", disable=not progress):
+            if files is not None and Path(files[i]).suffix.lower() == ".png":
+                _link_or_copy(Path(files[i]), folder / "data" / names[i])
+                continue
             image = cam.image(i)
             if not cv2.imwrite(str(folder / "data" / names[i]), _to_bgr(image)):
                 raise VimuError(
