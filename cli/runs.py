@@ -63,9 +63,12 @@ def load_sequence(config: RunConfig, *, progress: bool = True) -> Sequence:
             # An ASL folder's sensor.yaml has no intrinsics; the Kalibr chain does.
             seq.calibrations.update(calibrations)
         return seq
-    from vimu.datasets.rosbag import read_bag
+    from vimu.datasets.rosbag import read_bag, topics_from_camchain
 
-    return read_bag(path, calibrations=calibrations, progress=progress)
+    # A Kalibr camchain beside the chain names the image topics (a `vimu export` bag's /cam0/image_raw).
+    camchain = chain.parent / "camchain-imucam.yaml" if chain is not None else None
+    topics = topics_from_camchain(camchain) if camchain is not None and camchain.is_file() else None
+    return read_bag(path, topics, strict=False, calibrations=calibrations, progress=progress)
 
 
 def build_source(seq: Sequence, config: RunConfig) -> ImuSource:

@@ -47,7 +47,7 @@ from tqdm import tqdm
 from vimu.core.errors import VimuError
 from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
 from vimu.core.types import ImuCalibration, ImuSamples
-from vimu.datasets.camchain import CamchainEntry, distortion_model_name
+from vimu.datasets.camchain import CamchainEntry, distortion_model_name, read_camchain
 from vimu.datasets.tango import compose_area_device
 from vimu.fusion.timealign import cleaned
 
@@ -92,6 +92,17 @@ DEFAULT_TOPICS = TopicMap(
     cameras={"cam0": CameraTopics("/camera/color/image_raw", "/camera/color/camera_info")},
     imus={"imu0": "/camera/imu", **{f"imu{k}": f"/imu_chatter_B{k}" for k in range(1, 6)}},
 )
+
+
+def topics_from_camchain(path: str | PathLike) -> TopicMap:
+    """``DEFAULT_TOPICS`` with each camera of a Kalibr camchain on its ``rostopic``
+    (CameraInfo on the sibling ``camera_info`` topic)."""
+    cameras = dict(DEFAULT_TOPICS.cameras)
+    for name, entry in read_camchain(path).items():
+        if entry.topic:
+            cameras[name] = CameraTopics(entry.topic, entry.topic.rsplit("/", 1)[0] + "/camera_info")
+    return replace(DEFAULT_TOPICS, cameras=cameras)
+
 
 # What rosbags and its storage back ends raise for unreadable bytes (junk, truncation, damage).
 _BAG_ERRORS: tuple[type[BaseException], ...] = (
@@ -755,5 +766,6 @@ __all__ = [
     "TopicMap",
     "decode_image",
     "read_bag",
+    "topics_from_camchain",
     "write_bag",
 ]

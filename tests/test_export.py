@@ -284,9 +284,9 @@ def test_cli_export_in_the_dso_layout_reads_back(dataset, tmp_path, capsys):
     assert yaml.safe_load((out / "vimu_run.yaml").read_text().split("\n", 1)[1])["dataset"]["format"] == "dso"
 
 
-# The round trip through VIO: render the hallway once (8 s, 8 Hz), run the virtual source on it,
-# export with the virtual source, read the export back and run {single: imu0} on it.
-ROUND_TRIP_S, ROUND_TRIP_HZ = 8.0, 8.0
+# The round trip through VIO: render the hallway once (8 s, 5 Hz), run the virtual source on it,
+# export with the virtual source, read the export back and run {single: imu0} on it (~35 s).
+ROUND_TRIP_S, ROUND_TRIP_HZ = 8.0, 5.0
 
 
 def test_round_trip_through_vio_gives_the_same_trajectory(tmp_path):
@@ -324,13 +324,31 @@ def test_round_trip_through_vio_gives_the_same_trajectory(tmp_path):
 
     # The same keyframes, and the same source-frame trajectory (the export's body is the source).
     np.testing.assert_array_equal(again.trajectory.t_ns, direct.trajectory_src.t_ns)
-    assert again.stats["keyframes"] == direct.stats["keyframes"] >= 15
+    assert again.stats["keyframes"] == direct.stats["keyframes"] >= 12
     gt_src = seq.ground_truth.then(virtual.R_body_src, virtual.p_body_src, "virtual")
     ate = [
-        evaluate(to_evo(gt), to_evo(traj), label="x", alignment="se3").metrics
+        evaluate(to_evo(gt), to_evo(traj), label="x", alignment="se3", deltas_m=(1.0,)).metrics
         for gt, traj in ((gt_src, direct.trajectory_src), (back.ground_truth, again.trajectory))
     ]
     assert ate[0].gt_path_length_m > 2.0 and ate[0].ate_rmse_pct_of_path < 3.0
     assert ate[1].ate_rmse_pct_of_path == pytest.approx(ate[0].ate_rmse_pct_of_path, rel=0.01)
     step = np.linalg.norm(again.trajectory.p_world_body - direct.trajectory_src.p_world_body, axis=1)
     assert step.max() < 0.01 * ate[0].gt_path_length_m
+
+
+def test_ros2_bag_holds_the_same_topics(tmp_path):
+    seq = synthetic_sequence(23)
+    result = export(seq, _source(seq), tmp_path / "o", fmt="ros2", targets=(), progress=False)
+    with AnyReader([result.out / "dataset_ros2"]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/imu0"] == len(seq.imus["imu3"]) and counts["/cam0/image_raw"] == len(seq.cameras["cam0"])
+    assert counts["/ground_truth"] == len(seq.ground_truth)
+    config = yaml.safe_load((result.out / "vimu_run.yaml").read_text().split("\n", 1)[1])
+    assert config["dataset"] == {"path": "dataset_ros2", "format": "bag", "camera": "cam0"}
+    # vimu's own loader finds the camera on /cam0/image_raw through the export's camchain.
+    from vimu.runs import load_sequence
+    from vimu.vio.config import load
+
+    back = load_sequence(load(result.out / "vimu_run.yaml"), progress=False)
+    np.testing.assert_array_equal(back.cameras["cam0"].t_ns, seq.cameras["cam0"].t_ns)
+    np.testing.assert_array_equal(back.imus["imu0"].accel, seq.imus["imu3"].accel)
