@@ -255,8 +255,27 @@ def test_bad_input_exits_2_naming_the_field(dataset, tmp_path, capsys, extra, fi
         return
     code = main(["export", str(config), "--out", str(tmp_path / "o"), "--no-progress", *extra])
     err = capsys.readouterr().err.strip()
-    assert code == 2 and len(err.splitlines()) == 1 and f"field '{field}" in err and match in err
+    assert code == 2 and len(err.splitlines()) == 1 and f"field '{field}'" in err and match in err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.shared_data
+def test_magpie_virtual_imu_exports_without_a_camera(magpie_dir, tmp_path, capsys):
+    """A real drive (no camera): the fused samples are imu0, Tango's device pose kept as recorded."""
+    config = tmp_path / "magpie.yaml"
+    drive = {"path": str(magpie_dir / "talbot_ugv_1"), "format": "magpie"}
+    config.write_text(yaml.safe_dump({"dataset": drive, "imu_source": {"virtual": ["imu1", "imu2", "imu3"]}}))
+    out = tmp_path / "o"
+    args = ["export", str(config), "--out", str(out), "--no-progress", "--set", "noise=calibration"]
+    assert main(args) == 0
+    assert "is not observable" in capsys.readouterr().err  # three IMUs of one column, said on stderr
+    summary = json.loads((out / "export.json").read_text())
+    assert summary["targets"] == [] and summary["frames"] == 0 and "device in area" in summary["ground_truth"]
+    from vimu.datasets.euroc import read_euroc
+
+    back = read_euroc(out)
+    assert len(back.imus["imu0"]) == summary["samples"] > 5000 and not back.cameras
+    assert back.calibrations["imu0"].noise.gyro_white == summary["noise_written"]["gyro_white"]
 
 
 def test_non_empty_output_folder_exits_2(dataset, tmp_path, capsys):

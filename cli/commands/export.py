@@ -48,10 +48,9 @@ def run(args: argparse.Namespace) -> int:
     seq = load_sequence(config, progress=not args.no_progress)
     try:
         source = build_source(seq, config)
-    except VimuError as err:
-        raise VimuError(
-            err.message, source=args.config, field=f"imu_source ({err.field or err.source})"
-        ) from None
+    except VimuError as err:  # name the config's field: the source (or its noise) cannot be built
+        field = "noise" if err.field == "noise" else "imu_source"
+        raise VimuError(err.message, source=args.config, field=field) from None
     imu = ExportImu(
         source.name, source.description, source.samples, source.R_body_src, source.p_body_src,
         source.noise, source.noise_origin, config.backend.noise_inflation,
