@@ -158,8 +158,7 @@ def read_camera_txt(path: str | PathLike) -> DsoCalibration:
     expected = _DSO_MODELS[model]
     if len(params) != expected:
         raise VimuError(
-            f"line {n1}: {first[0] if model != 'fov' or first[0].isalpha() else 'FOV'} takes {expected} "
-            f"parameters, got {len(params)}",
+            f"line {n1}: {first[0]} takes {expected} parameters, got {len(params)}",
             source=path,
             field="model",
         )
@@ -274,7 +273,12 @@ def read_times(path: str | PathLike) -> FrameTimes:
         )
     exposure = None
     if cells.shape[1] == 3:
-        exposure = np.array(_floats(list(cells[:, 2]), source=path, field="exposure_ms", line=numbers[0]))
+        exposure = np.array(
+            [
+                _floats([c], source=path, field="exposure_ms", line=n)[0]
+                for c, n in zip(cells[:, 2], numbers, strict=True)
+            ]
+        )
     return FrameTimes(keys, t_ns, exposure, np.asarray(numbers))
 
 

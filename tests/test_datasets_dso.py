@@ -239,3 +239,13 @@ def test_nan_in_imu_txt_names_line_and_field(written):
     with pytest.raises(VimuError, match="line 5: NaN or inf") as err:
         read_dso(written)
     assert err.value.field == "ay"
+
+
+def test_bad_exposure_names_its_line(written):
+    lines = (written / "cam0" / "times.txt").read_text().splitlines()
+    lines = [lines[0]] + [f"{ln} 2.0" for ln in lines[1:]]
+    lines[3] = lines[3][:-3] + "fast"
+    (written / "cam0" / "times.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(VimuError, match="line 4: expected numbers, got 'fast'") as err:
+        read_dso(written)
+    assert err.value.field == "exposure_ms"
