@@ -35,7 +35,7 @@ def real(value: float) -> str:
     if not np.isfinite(value):
         raise VimuError(f"cannot write {value} to an OpenCV YAML file", field="value")
     text = repr(value)
-    return text if any(c in text for c in ".en") else text + ".0"
+    return text if any(c in text for c in ".e") else text + ".0"
 
 
 def _scalar(value) -> str:
