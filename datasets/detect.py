@@ -33,40 +33,47 @@ def _looks_like_magpie(path: Path) -> bool:
     return any(re.fullmatch(r"imu\d+\.csv", p.name) for p in path.iterdir())
 
 
-def detect_format(path: str | PathLike) -> str | None:
-    """The layout at ``path`` (one of ``FORMATS``), or None when none fits."""
+def detected_formats(path: str | PathLike) -> list[str]:
+    """Every layout ``path`` holds, most specific first (TUM-VI folders hold both ``mav0/`` and ``dso/``)."""
     path = Path(path)
     if path.is_file():
-        return "bag" if path.suffix in BAG_SUFFIXES else None
+        return ["bag"] if path.suffix in BAG_SUFFIXES else []
     if not path.is_dir():
-        return None
+        return []
+    found = []
     if (path / "metadata.yaml").is_file() and any(p.suffix in BAG_SUFFIXES for p in path.iterdir()):
-        return "bag"
-    if looks_like_dso(path):
-        return "dso"
+        found.append("bag")
     if _looks_like_asl(path):
-        return "asl"
+        found.append("asl")
+    if looks_like_dso(path):
+        found.append("dso")
     if _looks_like_magpie(path):
-        return "magpie"
-    return None
+        found.append("magpie")
+    return found
+
+
+def detect_format(path: str | PathLike) -> str | None:
+    """The layout at ``path`` (one of ``FORMATS``; the first of several), or None when none fits."""
+    found = detected_formats(path)
+    return found[0] if found else None
 
 
 def resolve_format(path: str | PathLike, configured: str, *, field: str = "dataset.format") -> str:
     """``configured`` if the path holds it (or nothing recognisable), the detected one for ``auto``."""
-    found = detect_format(path)
+    found = detected_formats(path)
     if configured == "auto":
-        if found is None:
+        if not found:
             expected = "; ".join(f"{k}: {v}" for k, v in _EXPECTS.items())
             raise VimuError(f"no known dataset layout here (expected {expected})", source=path, field=field)
-        return found
+        return found[0]
     if configured not in FORMATS:
         raise VimuError(
             f"unknown format {configured!r} (auto, {', '.join(FORMATS)})", source=path, field=field
         )
-    if found is not None and found != configured:
+    if found and configured not in found:
         raise VimuError(
             f"is set to {configured!r}, but the path holds no {_EXPECTS[configured]}; it holds "
-            f"{_EXPECTS[found]}: set format: {found} (or auto)",
+            f"{_EXPECTS[found[0]]}: set format: {found[0]} (or auto)",
             source=path,
             field=field,
         )

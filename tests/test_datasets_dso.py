@@ -249,3 +249,18 @@ def test_bad_exposure_names_its_line(written):
     with pytest.raises(VimuError, match="line 4: expected numbers, got 'fast'") as err:
         read_dso(written)
     assert err.value.field == "exposure_ms"
+
+
+def test_a_folder_with_both_layouts_reads_either(written, tmp_path):
+    """TUM-VI ships mav0/ and dso/ side by side: asl and dso both fit, auto takes asl."""
+    from vimu.datasets.detect import detected_formats, resolve_format
+    from vimu.datasets.euroc import write_asl
+
+    root = tmp_path / "tumvi"
+    root.mkdir()
+    written.rename(root / "dso")
+    write_asl(_one_imu(8), root, progress=False)
+    assert detected_formats(root) == ["asl", "dso"]
+    assert resolve_format(root, "dso") == "dso" and resolve_format(root, "auto") == "asl"
+    with pytest.raises(VimuError, match="set format: asl"):
+        resolve_format(root, "magpie")
