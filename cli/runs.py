@@ -56,7 +56,7 @@ def label(config: object) -> str | None:
 
 
 def load_sequence(config: RunConfig, *, progress: bool = True) -> Sequence:
-    """Read the configured dataset (``asl`` folder, ``magpie`` drive or ROS ``bag``)."""
+    """Read the configured dataset (``asl``, ``magpie``, ``dso``, ``bag``, or ``auto``-detected)."""
     from vimu.datasets.load import load_dataset
 
     return load_dataset(

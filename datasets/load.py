@@ -1,7 +1,8 @@
 """Open a dataset by format name: what a run configuration's ``dataset:`` section names.
 
-``asl`` (EuRoC/ASL folder), ``magpie`` (a MagPIE drive folder) or ``bag`` (ROS1/ROS2 bag). The
-Kalibr IMU chain is the one given, else ``kalibr_imu_chain.yaml`` in (or beside) the dataset.
+``asl`` (EuRoC/ASL folder), ``magpie`` (a MagPIE drive folder), ``dso`` (TUM-VI/DSO text layout) or
+``bag`` (ROS1/ROS2 bag); ``auto`` detects which (:mod:`vimu.datasets.detect`). The Kalibr IMU chain
+is the one given, else ``kalibr_imu_chain.yaml`` in (or beside) the dataset.
 """
 
 from __future__ import annotations
@@ -11,9 +12,8 @@ from pathlib import Path
 
 from vimu.core.errors import VimuError
 from vimu.core.sequence import Sequence
+from vimu.datasets.detect import resolve_format
 from vimu.datasets.magpie import CHAIN_FILE
-
-FORMATS = ("asl", "magpie", "bag")
 
 
 def find_imu_chain(path: Path, imu_chain: Path | None = None) -> Path | None:
@@ -31,14 +31,18 @@ def find_imu_chain(path: Path, imu_chain: Path | None = None) -> Path | None:
 def load_dataset(
     path: str | PathLike, fmt: str, *, imu_chain: str | PathLike | None = None, progress: bool = True
 ) -> Sequence:
-    """Read the dataset at ``path`` in format ``fmt`` (one of :data:`FORMATS`) into a ``Sequence``."""
+    """Read the dataset at ``path`` in format ``fmt`` (``auto`` or one of
+    :data:`vimu.datasets.detect.FORMATS`) into a ``Sequence``."""
     from vimu.datasets.kalibr import read_imu_chain
 
     path = Path(path)
-    if fmt not in FORMATS:
-        raise VimuError(f"expected one of {', '.join(FORMATS)}", source=path, field="dataset.format")
     if not path.exists():
         raise VimuError("dataset not found", source=path, field="dataset.path")
+    fmt = resolve_format(path, fmt)
+    if fmt == "dso":
+        from vimu.datasets.dso import read_dso
+
+        return read_dso(path)
     chain = find_imu_chain(path, None if imu_chain is None else Path(imu_chain))
     if fmt == "magpie":
         from vimu.datasets.magpie import read_magpie
@@ -53,6 +57,9 @@ def load_dataset(
             # An ASL folder's sensor.yaml has no intrinsics; the Kalibr chain does.
             seq.calibrations.update(calibrations)
         return seq
-    from vimu.datasets.rosbag import read_bag
+    from vimu.datasets.rosbag import read_bag, topics_from_camchain
 
-    return read_bag(path, calibrations=calibrations, progress=progress)
+    # A Kalibr camchain beside the chain names the image topics (a `vimu export` bag's /cam0/image_raw).
+    camchain = chain.parent / "camchain-imucam.yaml" if chain is not None else None
+    topics = topics_from_camchain(camchain) if camchain is not None and camchain.is_file() else None
+    return read_bag(path, topics, strict=False, calibrations=calibrations, progress=progress)

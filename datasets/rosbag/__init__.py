@@ -27,7 +27,7 @@ Layout (as rosbags' own): :mod:`~vimu.datasets.rosbag.topics` (topic maps, messa
 
 from vimu.datasets.rosbag.messages import decode_image
 from vimu.datasets.rosbag.read import BagImageLoader, read_bag
-from vimu.datasets.rosbag.topics import DEFAULT_TOPICS, CameraTopics, TopicMap
+from vimu.datasets.rosbag.topics import DEFAULT_TOPICS, CameraTopics, TopicMap, topics_from_camchain
 from vimu.datasets.rosbag.write import write_bag
 
 __all__ = [
@@ -37,5 +37,6 @@ __all__ = [
     "TopicMap",
     "decode_image",
     "read_bag",
+    "topics_from_camchain",
     "write_bag",
 ]

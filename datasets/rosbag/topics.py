@@ -8,9 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from os import PathLike
 
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuCalibration
+from vimu.datasets.camchain import read_camchain
 
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -53,6 +55,16 @@ DEFAULT_TOPICS = TopicMap(
     cameras={"cam0": CameraTopics("/camera/color/image_raw", "/camera/color/camera_info")},
     imus={"imu0": "/camera/imu", **{f"imu{k}": f"/imu_chatter_B{k}" for k in range(1, 6)}},
 )
+
+
+def topics_from_camchain(path: str | PathLike) -> TopicMap:
+    """``DEFAULT_TOPICS`` with each camera of a Kalibr camchain on its ``rostopic``
+    (CameraInfo on the sibling ``camera_info`` topic)."""
+    cameras = dict(DEFAULT_TOPICS.cameras)
+    for name, entry in read_camchain(path).items():
+        if entry.topic:
+            cameras[name] = CameraTopics(entry.topic, entry.topic.rsplit("/", 1)[0] + "/camera_info")
+    return replace(DEFAULT_TOPICS, cameras=cameras)
 
 
 def present_topics(topics: Mapping) -> str:
