@@ -151,30 +151,22 @@ class RunFolder:
         return tum.read_tum(self.trajectory_path)
 
 
-def _json(path: Path) -> dict:
+def _mapping(path: Path) -> dict:
+    """The top-level mapping of a run folder's JSON or YAML file; {} when absent or not a mapping."""
     if not path.is_file():
         return {}
+    json_file = path.suffix == ".json"
     try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise VimuError(f"not valid JSON: {err}", source=path) from err
-    return doc if isinstance(doc, dict) else {}
-
-
-def _config(path: Path) -> dict:
-    if not path.is_file():
-        return {}
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise VimuError(f"not valid YAML: {err}", source=path) from err
+        doc = json.loads(path.read_text()) if json_file else yaml.safe_load(path.read_text())
+    except (json.JSONDecodeError, yaml.YAMLError) as err:
+        raise VimuError(f"not valid {'JSON' if json_file else 'YAML'}: {err}", source=path) from err
     return doc if isinstance(doc, dict) else {}
 
 
 def run_label(run_dir: str | PathLike) -> str:
     """The label of a run folder (see the module docstring)."""
     run_dir = Path(run_dir)
-    return label(_config(run_dir / CONFIG_FILE)) or run_dir.resolve().name
+    return label(_mapping(run_dir / CONFIG_FILE)) or run_dir.resolve().name
 
 
 def read_run(run: str | PathLike) -> RunFolder:
@@ -191,12 +183,12 @@ def read_run(run: str | PathLike) -> RunFolder:
             raise VimuError(f"run folder has no {TRAJECTORY_FILE}", source=path)
     if path.name != TRAJECTORY_FILE:
         return RunFolder(folder, path.stem, path)
-    config = _config(folder / CONFIG_FILE)
+    config = _mapping(folder / CONFIG_FILE)
     return RunFolder(
         folder,
         label(config) or folder.resolve().name,
         path,
-        run=_json(folder / RUN_FILE),
+        run=_mapping(folder / RUN_FILE),
         config=config,
-        timing=_json(folder / TIMING_FILE),
+        timing=_mapping(folder / TIMING_FILE),
     )
