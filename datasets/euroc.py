@@ -24,7 +24,7 @@ vimu writes a few extra keys that other readers ignore: ``vimu_calibration`` in 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from os import PathLike
 from pathlib import Path
 
@@ -404,11 +404,19 @@ def _to_bgr(image: np.ndarray) -> np.ndarray:
     return image
 
 
-def write_asl(sequence: Sequence, out_dir: str | PathLike, *, progress: bool = True) -> Path:
+def write_asl(
+    sequence: Sequence,
+    out_dir: str | PathLike,
+    *,
+    progress: bool = True,
+    encoded: Mapping[str, tuple[str, Callable[[int], bytes]]] | None = None,
+) -> Path:
     """Write ``sequence`` as an EuRoC/ASL folder ``out_dir/mav0`` (lossless PNG, exact stamps).
 
     Cameras keep their names (``cam0``...), IMUs their names (``imu0``... or e.g. ``virtual``);
     ground truth goes to ``state_groundtruth_estimate0/groundtruth_tum.txt`` (TUM, exact ns).
+    encoded: per camera name, (file extension, frame index → the file's bytes) for frames
+    that come already encoded (e.g. a camera's JPEGs), written as they are instead of PNG.
     Returns the ``mav0`` path. Refuses to write into a non-empty ``mav0``.
     """
     mav0 = Path(out_dir) / "mav0"
@@ -419,8 +427,12 @@ def write_asl(sequence: Sequence, out_dir: str | PathLike, *, progress: bool = T
     for name, cam in sequence.cameras.items():
         folder = mav0 / name
         (folder / "data").mkdir(parents=True)
-        names = [f"{t}.png" for t in cam.t_ns.tolist()]
+        ext, raw = (encoded or {}).get(name, (".png", None))
+        names = [f"{t}{ext}" for t in cam.t_ns.tolist()]
         for i in tqdm(range(len(cam)), desc=f"writing {name}", unit="frame", disable=not progress):
+            if raw is not None:
+                (folder / "data" / names[i]).write_bytes(raw(i))
+                continue
             image = cam.image(i)
             if not cv2.imwrite(str(folder / "data" / names[i]), _to_bgr(image)):
                 raise VimuError(

@@ -22,6 +22,9 @@ Presets (:data:`PRESETS`, :func:`get_preset`):
   of the paper's Table 1 (printed there as 1.30e-3, a 10× typo for 1.3e-4). The datasheet gives
   no rate random walk; K is set so the +½ line meets the bias-instability floor at τ = 1000 s
   (``K = 0.664·B·√(3/1000)``), an assumption stated here and in docs/simulation.md.
+- ``bmi055`` — the RealSense D435i's Bosch BMI055 (the ``realsense`` synthetic preset's imu0):
+  gyro 1.7e-4 rad/s/√Hz, accel 2.0e-3 m/s²/√Hz, turn-on biases σ 0.01 rad/s and 0.1 m/s²,
+  ±1 % sensitivity (see ``_bmi055`` for the sources).
 
 ``magpie_calibrations()`` returns the rig's five LSM6DSOX IMUs as Kalibr calibrated them
 (``magpie/kalibr_imu_chain.yaml``, copied here as numbers so the package needs no data files;
@@ -219,6 +222,29 @@ def _tactical() -> ImuPreset:
     )
 
 
+def _bmi055() -> ImuPreset:
+    # Bosch BMI055 (the RealSense D435i's IMU). Densities are the class values hand-held VIO
+    # configurations use for this part (an Allan fit of a D435i at rest: gyro 1.7e-4 rad/s/√Hz,
+    # accel 2.0e-3 m/s²/√Hz); the datasheet's typical 0.014 °/s/√Hz and 150 µg/√Hz bracket
+    # them. Walks from the same fits. Turn-on bias: the uncalibrated part's zero-rate offset
+    # (datasheet ±1 °/s ≈ 0.017 rad/s; σ 0.01 rad/s) and zero-g offset (±70 mg; σ 0.1 m/s²).
+    return ImuPreset(
+        name="bmi055",
+        description="Bosch BMI055 (RealSense D435i IMU), hand-held VIO class values",
+        gyro=SensorNoise(white=1.7e-4, walk=1.1e-5, turn_on_bias=0.01, lsb=0.061 * _DEG),
+        accel=SensorNoise(white=2.0e-3, walk=4.0e-4, turn_on_bias=0.1, lsb=0.98e-3 * _G),
+        rate_hz=200.0,
+        sources=(
+            "Allan fit of a RealSense D435i BMI055 at rest as used by hand-held VIO configurations: "
+            "gyro 1.7e-4 rad/s/sqrt(Hz), walk 1.1e-5; accel 2.0e-3 m/s^2/sqrt(Hz), walk 4.0e-4",
+            "Bosch BMI055 datasheet BST-BMI055-DS000: zero-rate offset +-1 deg/s, zero-g offset "
+            "+-70 mg, LSB 0.061 deg/s (+-2000 deg/s) and 0.98 mg (+-2 g), sensitivity tolerance +-1 %",
+        ),
+        scale_sigma=0.01,
+        misalignment_sigma_rad=0.5 * _DEG,
+    )
+
+
 PRESETS: dict[str, ImuPreset] = {
     "mems": _mems(
         "mems",
@@ -256,6 +282,7 @@ PRESETS: dict[str, ImuPreset] = {
         ),
     ),
     "tactical": _tactical(),
+    "bmi055": _bmi055(),
 }
 
 

@@ -25,7 +25,21 @@ def register(subparsers) -> None:
             "plus a RealSense-like imu0; the IMU samples are exact derivatives of the ground truth."
         ),
     )
-    p.add_argument("--preset", choices=PRESETS, default="hallway", help="motion: hallway (robot) or handheld")
+    p.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default="hallway",
+        help="hallway (robot), handheld (6-DoF walk) or realsense (a hand-held D435i as it comes: "
+        "1280x720 IR camera with blur, auto exposure, noise, vignetting, JPEG, slightly wrong "
+        "calibration, BMI055 imu0; see docs/synthetic.md)",
+    )
+    p.add_argument(
+        "--difficulty",
+        type=float,
+        default=1.0,
+        metavar="D",
+        help="realsense only: 0 (ideal pixels and calibration) .. 2; scales every degradation (default 1)",
+    )
     p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds (default 60)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of world, IMU and pixel noise")
     p.add_argument("--out", required=True, metavar="DIR", help="new (or empty) output folder")
@@ -90,6 +104,7 @@ def run(args) -> int:
             imu_noise=not args.exact_imu,
             pixel_noise=args.pixel_noise,
             ideal_clocks=args.ideal_clocks,
+            difficulty=args.difficulty,
         )
         summary = write_synthetic(config, args.out, bag=args.bag, ros2=args.ros2)
     f = summary["features_per_frame"]

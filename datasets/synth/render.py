@@ -229,6 +229,19 @@ class Renderer:
 
         R_world_cam: (3, 3) camera → world; p_world_cam: (3,) m, the camera centre in world.
         frame: selects the pixel noise, so re-rendering a frame reproduces it exactly."""
+        img, _ = self.radiance(R_world_cam, p_world_cam)
+        if self.noise_sigma > 0:
+            n = img.size
+            start = int(np.random.default_rng([self.seed, int(frame)]).integers(0, n))
+            img += self._noise[start : start + n].reshape(img.shape)
+        else:
+            img += 0.5
+        np.clip(img, 0.0, 255.0, out=img)
+        return img.astype(np.uint8)  # truncation after the +0.5: rounding
+
+    def radiance(self, R_world_cam: np.ndarray, p_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The noise-free image before quantization, (h, w) float32 grey levels (not clipped),
+        and the depth (h, w) m along the optical axis (inf where nothing is hit)."""
         depth, map_x, map_y, normal_rate = self.cast(R_world_cam, p_world_cam)
         # Texel footprint per pixel (geometric mean of its ellipse's axes) picks the mip level.
         # A pixel spans depth/f metres on a fronto-parallel plane anywhere in a pinhole image;
@@ -267,11 +280,4 @@ class Renderer:
         shade += np.float32(1.0 - self.falloff)
         shade *= self._vignette
         img *= shade
-        if self.noise_sigma > 0:
-            n = img.size
-            start = int(np.random.default_rng([self.seed, int(frame)]).integers(0, n))
-            img += self._noise[start : start + n].reshape(img.shape)
-        else:
-            img += 0.5
-        np.clip(img, 0.0, 255.0, out=img)
-        return img.astype(np.uint8)  # truncation after the +0.5: rounding
+        return img, depth

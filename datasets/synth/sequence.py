@@ -28,10 +28,26 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.interpolate import make_interp_spline
+from tqdm import tqdm
 
 from vimu.core.errors import VimuError
 from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
 from vimu.core.types import ImuCalibration
+from vimu.datasets.synth.realsense import (
+    VIGNETTING,
+    Degrader,
+    auto_exposure,
+    check_difficulty,
+    draw_calibration_error,
+    imu0_errors,
+    realsense_ir_camera,
+    reprojection_error_px,
+    stamp_defects,
+    thumbnail_camera,
+    vignette,
+    written_camera,
+)
 from vimu.datasets.synth.render import Renderer
 from vimu.datasets.synth.world import (
     R_BASE_BODY,
@@ -42,16 +58,20 @@ from vimu.datasets.synth.world import (
     hallway_world,
     handheld_waypoints,
     realsense_color_camera,
+    realsense_walk_keys,
 )
-from vimu.fusion.motion import KinematicState, Motion, ground_robot, handheld
+from vimu.fusion.motion import KinematicState, Motion, SplineTrajectory, TimeLaw, ground_robot, handheld
 from vimu.fusion.presets import ImuPreset, SensorNoise, get_preset, magpie_calibrations
-from vimu.fusion.simulate import Timing, simulate_array
+from vimu.fusion.simulate import Timing, preset_summary, simulate_array
 
-PRESETS = ("hallway", "handheld")
+PRESETS = ("hallway", "handheld", "realsense")
 #: Recording clock origin: 2024-04-21 00:00:00 UTC (the MagPIE drives' day), int64 ns.
 DEFAULT_T0_NS = 1_713_657_600 * 1_000_000_000
 SPEED = {"hallway": 0.75, "handheld": 0.9}  # m/s, a robot's and a walker's cruise speed
+#: realsense: still start (≥ 1 s for the VIO's still initialization), speed ramp, still end.
+REALSENSE_WINDOWS = {"still_start_s": 2.0, "ramp_s": 1.0, "still_end_s": 0.5}
 GT_RATE_HZ = 200.0
+REALSENSE_KEY_DT = 0.05  # s of motion time between the realsense walk's key poses
 
 # The D435i's BMI055 as Kalibr calibrated it on the paper's rig (magpie/kalibr_imu_chain.yaml, imu0).
 REALSENSE_IMU = ImuPreset(
@@ -75,6 +95,8 @@ class SynthConfig:
     imu_noise: False gives exact (noise-free) readings. pixel_noise: grey-level σ.
     ideal_clocks: IMUs sample synchronously on the body clock; otherwise each of imu1..imu5
     has its own clock (random phase, 20 ppm rate error, 0.5 ms stamp jitter) as on the rig.
+    difficulty: ``realsense`` only, 0..2 (default 1): scales every degradation of
+    ``vimu.datasets.synth.realsense`` (pixel_noise does not apply there).
     """
 
     preset: str = "hallway"
@@ -88,6 +110,7 @@ class SynthConfig:
     pixel_noise: float = 1.5
     ideal_clocks: bool = False
     t0_ns: int = DEFAULT_T0_NS
+    difficulty: float = 1.0
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
@@ -100,6 +123,7 @@ class SynthConfig:
             raise VimuError("camera rate must be in (0, 100] Hz", source="synth", field="camera_rate_hz")
         if not 1 <= self.n_imus <= 5:
             raise VimuError("the MagPIE column has 1..5 IMUs", source="synth", field="n_imus")
+        check_difficulty(self.difficulty)
 
 
 @dataclass(frozen=True)
@@ -146,12 +170,16 @@ def _leading(points: np.ndarray, length: float) -> int:
     return min(len(points), int(np.searchsorted(arc_length(points[:, :2]), length, side="left")) + 1)
 
 
-def build_motion(preset: str, duration_s: float, t0_ns: int = DEFAULT_T0_NS) -> Mounted:
+def build_motion(preset: str, duration_s: float, t0_ns: int = DEFAULT_T0_NS, seed: int = 0) -> Mounted:
     """The body's motion for ``preset``: the hallway loop driven (or walked) for ``duration_s``.
 
     Cruise speed is ``SPEED[preset]``; the path is as much of the loop (laps repeat) as that
     speed covers, with waypoints at most 1 m apart and at least 8 of them, and the time law
-    is fitted to last exactly ``duration_s``."""
+    is fitted to last exactly ``duration_s``. ``realsense``: the slow hand-held walk with
+    camera pans of :func:`~vimu.datasets.synth.world.realsense_walk_keys` (drawn from
+    ``seed``), its key poses splined over motion time."""
+    if preset == "realsense":
+        return _realsense_motion(duration_s, t0_ns, seed)
     w = _time_windows(duration_s)
     moving = duration_s - w["still_start_s"] - w["still_end_s"] - w["ramp_s"]
     distance = SPEED[preset] * moving
@@ -165,6 +193,20 @@ def build_motion(preset: str, duration_s: float, t0_ns: int = DEFAULT_T0_NS) -> 
         points, attitudes = handheld_waypoints(laps, spacing)
         n = _leading(points, distance)
         base = handheld(points[:n], attitudes[:n], speed=None, duration_s=duration_s, t0_ns=t0_ns, **w)
+    return Mounted(base, R_BASE_BODY, np.zeros(3))
+
+
+def _realsense_motion(duration_s: float, t0_ns: int, seed: int) -> Mounted:
+    w = dict(REALSENSE_WINDOWS)
+    if duration_s < 3.0 * sum(w.values()):
+        w = {k: v * duration_s / (3.0 * sum(w.values())) for k, v in w.items()}
+    length = duration_s - w["still_start_s"] - w["ramp_s"] - w["still_end_s"]
+    positions, attitudes, _ = realsense_walk_keys(length, seed)
+    u = np.arange(positions.shape[0]) * REALSENSE_KEY_DT
+    law = TimeLaw.fit(length, speed=1.0, duration_s=None, **w)
+    base = SplineTrajectory(
+        make_interp_spline(u, positions, k=5), law, make_interp_spline(u, attitudes, k=5), False, t0_ns
+    )
     return Mounted(base, R_BASE_BODY, np.zeros(3))
 
 
@@ -198,10 +240,14 @@ class RenderedFrames:
     def __len__(self) -> int:
         return int(self.R_world_cam.shape[0])
 
+    def make(self, index: int) -> np.ndarray:
+        """Frame ``index`` rendered (no caching, no feature count)."""
+        return self.renderer.render(self.R_world_cam[index], self.p_world_cam[index], frame=index)
+
     def __call__(self, index: int) -> np.ndarray:
         if self._cached is not None and self._cached[0] == index:
             return self._cached[1]
-        image = self.renderer.render(self.R_world_cam[index], self.p_world_cam[index], frame=index)
+        image = self.make(index)
         if self.count_features:
             corners = cv2.goodFeaturesToTrack(image, maxCorners=1000, qualityLevel=0.01, minDistance=7)
             self.features[index] = 0 if corners is None else len(corners)
@@ -236,6 +282,8 @@ class Synthetic:
 
 def synthesize(config: SynthConfig, *, world: World | None = None, progress: bool = False) -> Synthetic:
     """Build the synthetic ``Sequence`` for ``config`` (IMUs simulated now, images on demand)."""
+    if config.preset == "realsense":
+        return synthesize_realsense(config, world=world, progress=progress)
     motion = build_motion(config.preset, config.duration_s, config.t0_ns)
     world = world or hallway_world(config.seed)
     camera = realsense_color_camera(config.camera_rate_hz)
@@ -281,6 +329,194 @@ def synthesize(config: SynthConfig, *, world: World | None = None, progress: boo
         metadata={"generator": f"vimu synth {config.preset}", "config": asdict(config)},
     )
     return Synthetic(seq, world, frames, asdict(config), motion)
+
+
+class RealSenseFrames(RenderedFrames):
+    """The ``realsense`` camera: frame ``i`` is the JPEG of :class:`Degrader`'s pixels,
+    decoded; :meth:`encoded` gives the file's bytes (what ``cam0/data/*.jpg`` holds)."""
+
+    def __init__(self, degrader: Degrader, R_world_cam: np.ndarray, p_world_cam: np.ndarray):
+        super().__init__(degrader.renderer, R_world_cam, p_world_cam)
+        self.degrader = degrader
+
+    def _jpeg(self, index: int) -> bytes:
+        d = self.degrader
+        return d.jpeg(d.image(self.R_world_cam[index], self.p_world_cam[index], index))
+
+    def make(self, index: int) -> np.ndarray:
+        return cv2.imdecode(np.frombuffer(self._jpeg(index), np.uint8), cv2.IMREAD_GRAYSCALE)
+
+    def encoded(self, index: int) -> bytes:
+        """Frame ``index``'s JPEG file; decodes it too, for the cache and the feature count."""
+        data = self._jpeg(index)
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+        if self.count_features:
+            corners = cv2.goodFeaturesToTrack(image, maxCorners=1000, qualityLevel=0.01, minDistance=7)
+            self.features[index] = 0 if corners is None else len(corners)
+        self._cached = (index, image)
+        return data
+
+
+def _frame_times(config: SynthConfig, rng: np.random.Generator) -> np.ndarray:
+    """True mid-exposure instants (int64 ns): the nominal rate with 0.2 ms·d jitter, 2 %·d of
+    the frames after the still start dropped (never two in a row, never the first or last)."""
+    d = config.difficulty
+    n = int(np.floor(config.duration_s * config.camera_rate_hz + 1e-9)) + 1
+    period = 1e9 / config.camera_rate_hz
+    jitter = np.clip(rng.standard_normal(n) * 0.2e-3 * d * 1e9, -0.2 * period, 0.2 * period)
+    t = config.t0_ns + np.round(np.arange(n) * period + jitter).astype(np.int64)
+    drop = rng.random(n) < 0.02 * d
+    drop[: int(REALSENSE_WINDOWS["still_start_s"] * config.camera_rate_hz) + 1] = False
+    drop[-1] = False
+    drop[1:] &= ~drop[:-1]
+    return t[~drop]
+
+
+def synthesize_realsense(
+    config: SynthConfig, *, world: World | None = None, progress: bool = False
+) -> Synthetic:
+    """The ``realsense`` preset (``vimu.datasets.synth.realsense``): the slow hand-held walk seen
+    by a D435i infrared imager through the pixel chain, a BMI055 imu0 as it comes from the
+    factory and the MagPIE column; the camera's and imu0's *written* calibrations carry the
+    drawn errors, the true ones are in ``settings["realism"]``."""
+    d = config.difficulty
+    rng = np.random.default_rng([config.seed, 0xD435])
+    motion = build_motion("realsense", config.duration_s, config.t0_ns, config.seed)
+    world = world or hallway_world(config.seed)
+    true_cam = realsense_ir_camera(config.camera_rate_hz)
+    err = draw_calibration_error(rng, d)
+    written = written_camera(true_cam, err)
+    t_true = _frame_times(config, rng)
+    t_stamp = t_true - int(round(err.time_offset_s * 1e9))  # t_body = t_stamp + offset
+    s = motion.state(t_true)
+    R_wc = s.R_world_body @ true_cam.R_body_cam
+    p_wc = s.p_world_body + s.R_world_body @ true_cam.p_body_cam
+    omega_cam = s.omega_body @ true_cam.R_body_cam  # rows: R_cam_body ω
+    v_world = s.v_world + np.einsum("nij,nj->ni", s.R_world_body, np.cross(s.omega_body, true_cam.p_body_cam))
+    v_cam = np.einsum("nji,nj->ni", R_wc, v_world)
+    # Metering: the auto exposure sees each frame's mean brightness (a 1/16-scale render).
+    thumb_cam = thumbnail_camera(true_cam)
+    thumb = Renderer(world, thumb_cam, noise_sigma=0.0, seed=config.seed)
+    lens = vignette(thumb_cam, VIGNETTING * d)
+    scene = np.array(
+        [
+            float((thumb.radiance(R_wc[k], p_wc[k])[0] * lens).mean())
+            for k in tqdm(range(len(t_true)), desc="metering", unit="frame", disable=not progress)
+        ]
+    )
+    photometric = auto_exposure(scene, d, rng)
+    renderer = Renderer(world, true_cam, noise_sigma=0.0, seed=config.seed)
+    frames = RealSenseFrames(Degrader(renderer, photometric, omega_cam, v_cam, config.seed), R_wc, p_wc)
+
+    timing = Timing() if config.ideal_clocks else Timing.independent()
+    sim = simulate_array(
+        motion,
+        magpie_calibrations(config.n_imus),
+        get_preset(config.imu_preset),
+        config.duration_s,
+        seed=config.seed,
+        timing=timing,
+        noise=config.imu_noise,
+        truth_rate_hz=0,
+        progress=progress,
+    )
+    imus, calibs = dict(sim.imus), dict(sim.calibrations)
+    imu0_report = None
+    if config.with_imu0:
+        errors = imu0_errors(_imu0_calibration(), d, config.seed)
+        rs = simulate_array(
+            motion,
+            [errors.true],
+            errors.preset,
+            config.duration_s,
+            seed=config.seed + 1_000_003,
+            noise=config.imu_noise,
+            truth_rate_hz=0,
+            keep_biases=True,
+        )
+        imu0, defects = stamp_defects(rs.imus["imu0"], errors, rng)
+        imus = {"imu0": imu0, **imus}
+        calibs = {"imu0": errors.written, **calibs}
+        gb, ab = rs.biases["imu0"]
+        imu0_report = {
+            "preset": preset_summary(errors.preset),
+            "true": {
+                "accel_M": errors.true.accel_M.tolist(),
+                "gyro_M": errors.true.gyro_M.tolist(),
+                "C_gyro_imu": errors.true.C_gyro_imu.tolist(),
+                "turn_on_bias_gyro_rad_s": gb[0].tolist(),
+                "turn_on_bias_accel_m_s2": ab[0].tolist(),
+            },
+            "written": {
+                "accel_M": np.eye(3).tolist(),
+                "gyro_M": np.eye(3).tolist(),
+                "C_gyro_imu": np.eye(3).tolist(),
+            },
+            "scale_misalignment_max_abs": float(
+                max(
+                    np.abs(errors.true.accel_M - np.eye(3)).max(),
+                    np.abs(errors.true.gyro_M - np.eye(3)).max(),
+                )
+            ),
+            **defects,
+        }
+    n_gt = int(np.floor(config.duration_s * GT_RATE_HZ + 1e-9)) + 1
+    t_gt = config.t0_ns + np.round(np.arange(n_gt) * (1e9 / GT_RATE_HZ)).astype(np.int64)
+    realism = {
+        "difficulty": d,
+        "camera": {
+            "true": camera_dict(true_cam),
+            "written": camera_dict(written),
+            "errors": {
+                "fx_rel": err.fx_rel,
+                "fy_rel": err.fy_rel,
+                "cx_px": err.cx_px,
+                "cy_px": err.cy_px,
+                "rotation_deg": err.rotation_deg,
+                "rotvec_body_cam_rad": err.rotvec_body_cam.tolist(),
+                "translation_m": err.p_body_cam_m.tolist(),
+                "time_offset_true_s": err.time_offset_s,
+                "time_offset_written_s": 0.0,
+                "distortion_kept": err.distortion_kept.tolist(),
+                "ray_error": reprojection_error_px(true_cam, written),
+            },
+            "frames_dropped": int(np.floor(config.duration_s * config.camera_rate_hz + 1e-9))
+            + 1
+            - len(t_true),
+            "frame_stamp_jitter_sigma_s": 0.2e-3 * d,
+            "photometric": photometric.summary(),
+        },
+        "imu0": imu0_report,
+    }
+    settings = asdict(config) | {"realism": realism}
+    seq = Sequence(
+        imus=imus,
+        calibrations=calibs,
+        cameras={
+            "cam0": CameraStream(
+                "cam0", t_stamp, frames, written, "/camera/infra1/image_rect_raw", time_offset_s=0.0
+            )
+        },
+        ground_truth=body_trajectory(motion.state(t_gt)),
+        metadata={"generator": "vimu synth realsense", "config": asdict(config), "difficulty": d},
+    )
+    return Synthetic(seq, world, frames, settings, motion)
+
+
+def camera_dict(m: CameraModel) -> dict:
+    """A camera model as JSON-ready values (intrinsics px, distortion, T_body_cam)."""
+    return {
+        "fx": m.fx,
+        "fy": m.fy,
+        "cx": m.cx,
+        "cy": m.cy,
+        "width": m.width,
+        "height": m.height,
+        "distortion_model": m.distortion_model,
+        "distortion": list(m.distortion),
+        "R_body_cam": m.R_body_cam.tolist(),
+        "p_body_cam_m": m.p_body_cam.tolist(),
+    }
 
 
 def _path_length(traj: PoseTrajectory) -> float:
@@ -330,10 +566,14 @@ def write_folder(
         raise VimuError("output folder exists and is not empty; choose a new one", source=out)
     seq = syn.sequence
     syn.frames.count_features = True
-    write_asl(seq, out, progress=progress)
+    encoded = {"cam0": (".jpg", syn.frames.encoded)} if isinstance(syn.frames, RealSenseFrames) else None
+    write_asl(seq, out, progress=progress, encoded=encoded)
     write_imu_chain(out / "kalibr_imu_chain.yaml", seq.calibrations)
     cam = seq.cameras["cam0"]
-    write_camchain(out / "camchain.yaml", {"cam0": CamchainEntry("cam0", cam.model, 0.0, cam.topic)})
+    camchain = {"cam0": CamchainEntry("cam0", cam.model, cam.time_offset_s, cam.topic)}
+    write_camchain(out / "camchain.yaml", camchain)
+    if "realism" in syn.settings:
+        (out / "truth.json").write_text(json.dumps(syn.settings["realism"], indent=2) + "\n")
     feats = np.array([syn.frames.features[i] for i in range(len(cam))])
     gt = seq.ground_truth
     summary = {

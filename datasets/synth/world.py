@@ -577,3 +577,75 @@ def room_world(path_xy: np.ndarray, floor_z: float, seed: int = 0, density: floa
     )
     area = sum(r.size[0] * r.size[1] for r in rects)
     return build_world(rects, lights, seed, min(density, float(np.sqrt(MAX_TEXELS / area))))
+
+
+def realsense_walk_keys(
+    duration_s: float, seed: int, dt: float = 0.05
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """A slow hand-held walk around the hallway ring with pauses that pan the camera.
+
+    The key poses are sampled every ``dt`` s of *motion time* u (the time law adds the still
+    start and the speed ramps around it): walks of 4–8 s at a speed drawn from 0.3–0.8 m/s
+    alternate with pauses of 2.5–3.5 s in which the walker stands and pans the camera to one
+    side and back (peak rate 0.9–1.4 rad/s: a pure-rotation stretch), then walks on. The rig
+    is held at chest height, weaves ±0.15 m across the corridor, bobs ±1.5 cm at the step
+    frequency (1.8 Hz) while walking, looks around slowly (±0.12 rad yaw, ±0.08 rad pitch) and
+    carries a hand tremor (3–7 Hz, ~3 mrad).
+
+    Returns (positions (n, 3) m world, attitudes (n, 3) rad (yaw, pitch, roll) of the robot
+    base, see ``R_BASE_BODY``), the key time spacing being ``dt``, and a dict describing the
+    schedule (walk and pause intervals in motion time, speeds)."""
+    rng = np.random.default_rng([seed, 0xD435])
+    n = int(np.ceil(duration_s / dt)) + 1
+    u = np.arange(n) * dt
+    speed = np.zeros(n)
+    pan = np.zeros(n)
+    schedule = {"walks": [], "pauses": []}
+    t = 0.0
+    while t < u[-1]:
+        walk = float(rng.uniform(4.0, 8.0))
+        v = float(rng.uniform(0.3, 0.8))
+        speed[(u >= t) & (u < t + walk)] = v
+        schedule["walks"].append([round(t, 3), round(min(t + walk, u[-1]), 3), round(v, 3)])
+        t += walk
+        if t >= u[-1]:
+            break
+        pause = float(rng.uniform(2.5, 3.5))
+        peak = float(rng.uniform(0.9, 1.4))  # rad/s
+        amplitude = peak * pause / np.pi  # yaw = A (1 − cos(2πτ/D))/2 peaks at A·π/D
+        side = 1.0 if rng.random() < 0.5 else -1.0
+        sel = (u >= t) & (u < t + pause)
+        pan[sel] = side * amplitude * 0.5 * (1.0 - np.cos(2.0 * np.pi * (u[sel] - t) / pause))
+        schedule["pauses"].append([round(t, 3), round(min(t + pause, u[-1]), 3), round(side * peak, 3)])
+        t += pause
+    # Smooth the speed steps (σ 0.4 s) so walking starts and stops within about a second.
+    kernel = np.exp(-0.5 * (np.arange(-30, 31) * dt / 0.4) ** 2)
+    kernel /= kernel.sum()
+    pad = np.pad(speed, 30, mode="edge")
+    speed = np.convolve(pad, kernel, mode="same")[30:-30]
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
+    loop = hallway_drive_waypoints(laps=int(s[-1] // 40.0) + 2, spacing=0.05)
+    along = arc_length(loop)
+    xy = np.column_stack([np.interp(s, along, loop[:, k]) for k in range(2)])
+    tangent = np.column_stack([np.interp(s + 0.05, along, loop[:, k]) for k in range(2)]) - xy
+    heading = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
+    # The walker turns the corners smoothly: heading low-passed over ~1 m of walking.
+    hk = np.exp(-0.5 * (np.arange(-40, 41) * dt / 0.6) ** 2)
+    hk /= hk.sum()
+    heading = np.convolve(np.pad(heading, 40, mode="edge"), hk, mode="same")[40:-40]
+    normal = np.column_stack([-np.sin(heading), np.cos(heading)])
+    walking = speed / 0.8
+    xy = xy + (0.15 * np.sin(0.45 * s))[:, None] * normal
+    step = 2.0 * np.pi * 1.8 * u
+    z = HANDHELD_HEIGHT + 0.015 * walking * np.sin(step)
+    phases = rng.uniform(0.0, 2.0 * np.pi, size=(3, 3))
+    freqs = np.array([3.1, 4.7, 6.3])
+
+    def tremor(axis: int) -> np.ndarray:
+        return 0.003 * np.sin(freqs[None, :] * 2 * np.pi * u[:, None] + phases[axis]).sum(axis=1) / np.sqrt(3)
+
+    yaw = heading + pan + 0.12 * np.sin(0.21 * u + phases[0, 0]) + tremor(0)
+    pitch = -0.06 + 0.08 * np.sin(0.17 * u + phases[1, 0]) + 0.01 * walking * np.sin(step + 1.0) + tremor(1)
+    roll = 0.04 * np.sin(0.13 * u + phases[2, 0]) + 0.008 * walking * np.sin(0.5 * step) + tremor(2)
+    schedule["distance_m"] = round(float(s[-1]), 3)
+    return np.column_stack([xy, z]), np.column_stack([yaw, pitch, roll]), schedule
