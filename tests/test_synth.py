@@ -151,7 +151,9 @@ def test_bad_requests_are_one_line_errors(tmp_path, capsys):
 def test_semi_synthetic_renders_along_the_real_drive(magpie_dir):
     from vimu.datasets.synth.semi import semi_synthetic
 
-    syn = semi_synthetic(magpie_dir / "talbot_ugv_1", camera_rate_hz=1.0)
+    segments = semi_synthetic(magpie_dir / "talbot_ugv_1", camera_rate_hz=1.0)
+    assert len(segments) == 2  # Tango's 17 s hole splits the drive
+    syn = segments[0]
     s = syn.settings
     assert abs(s["alignment"]["offset_gt_imu_s"]) < 0.02  # the Talbot clocks agree within ~10 ms
     assert s["alignment"]["residual_rms_deg"] < 3.0
@@ -162,7 +164,7 @@ def test_semi_synthetic_renders_along_the_real_drive(magpie_dir):
     assert (gt.world, gt.body) == ("area", "body")
     cam = seq.cameras["cam0"]
     assert gt.t_ns[0] <= cam.t_ns[0] and cam.t_ns[-1] <= gt.t_ns[-1]
-    assert len(cam) >= 60  # ~68 s at 1 Hz
+    assert len(cam) >= 21  # the 21.8 s before the hole, at 1 Hz
     syn.frames.count_features = True
     for i in (0, len(cam) // 2, len(cam) - 1):
         cam.image(i)

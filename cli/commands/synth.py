@@ -8,6 +8,9 @@ exact ground truth in TUM), Kalibr ``kalibr_imu_chain.yaml`` and ``camchain.yaml
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 from vimu.core.errors import VimuError
 from vimu.datasets.synth.semi import semi_synthetic
 from vimu.datasets.synth.sequence import PRESETS, SynthConfig, write_folder, write_synthetic
@@ -66,6 +69,20 @@ def register(subparsers) -> None:
         "and the IMU options do not apply",
     )
     p.add_argument(
+        "--max-gap",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="with --imu-from: a ground-truth hole longer than this splits the sequence (default 0.5 s)",
+    )
+    p.add_argument(
+        "--min-segment",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="with --imu-from: shorter segments are left out (default 10 s)",
+    )
+    p.add_argument(
         "--reference-imu",
         default="imu1",
         metavar="NAME",
@@ -78,20 +95,7 @@ def run(args) -> int:
     if args.imu_from:
         if args.duration is not None:
             raise VimuError("--duration does not apply with --imu-from: the recording sets it")
-        syn = semi_synthetic(
-            args.imu_from,
-            seed=args.seed,
-            camera_rate_hz=args.camera_rate,
-            pixel_noise=args.pixel_noise,
-            reference=args.reference_imu,
-        )
-        summary = write_folder(syn, args.out, bag=args.bag, ros2=args.ros2)
-        a, g = syn.settings["alignment"], syn.settings["gravity_check_deg"]
-        print(
-            f"aligned {args.reference_imu} to the ground truth: offset {a['offset_gt_imu_s'] * 1e3:+.1f} ms, "
-            f"rotation {a['rotation_angle_deg']:.2f} deg, residual {a['residual_rms_deg']:.2f} deg; "
-            + ("gravity check: no still window" if g is None else f"gravity check {g:.2f} deg")
-        )
+        return _semi(args)
     else:
         config = SynthConfig(
             preset=args.preset,
@@ -107,12 +111,62 @@ def run(args) -> int:
             difficulty=args.difficulty,
         )
         summary = write_synthetic(config, args.out, bag=args.bag, ros2=args.ros2)
+    _print_summary(args.out, summary)
+    return 0
+
+
+def _print_summary(out, summary: dict) -> None:
     f = summary["features_per_frame"]
     print(
-        f"wrote {args.out}: {summary['frames']} frames, "
+        f"wrote {out}: {summary['frames']} frames, "
         + ", ".join(f"{k} {v['samples']}" for k, v in summary["imus"].items())
         + f" IMU samples, {summary['ground_truth']['poses']} truth poses,"
         + f" path {summary['path_length_m']:.1f} m"
     )
     print(f"features per frame: min {f['min']}, median {f['median']:g}, max {f['max']}")
+
+
+def _semi(args) -> int:
+    """``--imu-from``: one folder per segment where the ground truth holds (OUT itself when
+    there is one segment, OUT/seg0, OUT/seg1, ... otherwise) and OUT/segments.json."""
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()):
+        raise VimuError("output folder exists and is not empty; choose a new one", source=out)
+    segments = semi_synthetic(
+        args.imu_from,
+        seed=args.seed,
+        camera_rate_hz=args.camera_rate,
+        pixel_noise=args.pixel_noise,
+        reference=args.reference_imu,
+        max_gap_s=args.max_gap,
+        min_segment_s=args.min_segment,
+    )
+    first = segments[0].settings
+    a, g = first["alignment"], first["gravity_check_deg"]
+    print(
+        f"aligned {args.reference_imu} to the ground truth: offset {a['offset_gt_imu_s'] * 1e3:+.1f} ms, "
+        f"rotation {a['rotation_angle_deg']:.2f} deg, residual {a['residual_rms_deg']:.2f} deg; "
+        + ("gravity check: no still window" if g is None else f"gravity check {g:.2f} deg")
+    )
+    report = first["segmentation"]
+    for hole in report["holes"]:
+        print(
+            f"ground-truth hole of {hole['length_s']:.2f} s at {hole['start_s']:.2f} s: "
+            "no frames rendered across it"
+        )
+    for piece in report["left_out"]:
+        print(
+            f"left out {piece['length_s']:.2f} s from {piece['start_s']:.2f} s "
+            f"(shorter than {args.min_segment:g} s)"
+        )
+    folders = []
+    for syn in segments:
+        seg = syn.settings["segment"]
+        folder = out if len(segments) == 1 else out / f"seg{seg['index']}"
+        print(f"segment {seg['index']}: {seg['length_s']:.2f} s from {seg['start_s']:.2f} s -> {folder}")
+        _print_summary(folder, write_folder(syn, folder, bag=args.bag, ros2=args.ros2))
+        folders.append(str(folder.relative_to(out)) if folder != out else ".")
+    out.mkdir(parents=True, exist_ok=True)
+    doc = dict(report, folders=folders, source=first["source"])
+    (out / "segments.json").write_text(json.dumps(doc, indent=2) + "\n")
     return 0

@@ -12,8 +12,8 @@ Camera (the D435i's left infrared imager: global shutter, 1280×720 mono, ~90° 
       1–3 mm·d; the frame stamps are off the IMU clock by 5–15 ms·d while the written time
       offset is 0;
     - auto exposure: a lagged loop (gain 0.5 per frame) on the scene brightness toward mean
-      grey 110 (metered through the vignetting), plus AE hunting (log-brightness random walk
-      σ 0.04 per frame, low-passed), brightness factor ``F = F_AE^d``; exposure ``20 ms·F``
+      grey 110 (metered through the vignetting) that hunts (a log-normal error of σ 0.04 per
+      update), brightness factor ``F = F_AE^d``; exposure ``20 ms·F``
       capped at 20 ms (the auto-exposure limit), the rest as analogue gain in 1/16 steps;
     - motion blur over ``d ×`` the exposure: the image is averaged along each pixel's motion
       field (from the true angular and linear velocity and the rendered depth) with 1–9 taps;
@@ -256,13 +256,13 @@ def auto_exposure(scene_mean: np.ndarray, d: float, rng: np.random.Generator) ->
     n = scene_mean.size
     log_f = np.zeros(n)
     f = AE_TARGET / max(float(scene_mean[0]), 1.0)  # settled during the still start
-    hunt = np.cumsum(rng.standard_normal(n) * 0.04)
-    hunt = np.convolve(np.pad(hunt, 2, mode="edge"), np.ones(5) / 5, mode="same")[2:-2]
+    hunt = np.exp(rng.standard_normal(n) * 0.04)
     for k in range(n):
         log_f[k] = np.log(f)
-        # Lagged loop: frame k's metering sets frame k+1's exposure, half-way to the target.
-        f *= (AE_TARGET / max(f * float(scene_mean[k]), 1.0)) ** 0.5
-    brightness = np.exp(d * (log_f + hunt - hunt[0]))
+        # Lagged loop: frame k's metering sets frame k+1's exposure, half-way to the target,
+        # with a hunting error the loop itself then corrects (log σ ≈ 0.05 in steady state).
+        f *= (AE_TARGET / max(f * float(scene_mean[k]), 1.0)) ** 0.5 * hunt[k]
+    brightness = np.exp(d * log_f)
     needed = brightness * EXPOSURE_UNIT_S
     exposure = np.minimum(needed, EXPOSURE_MAX_S)
     gain = np.maximum(1.0, np.round(needed / exposure * 16.0) / 16.0)

@@ -13,6 +13,8 @@ Pixel convention: OpenCV's — pixel (col, row) has its centre at image coordina
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -76,6 +78,43 @@ def undistort(xd: np.ndarray, yd: np.ndarray, coeffs: np.ndarray, iterations: in
     return x, y, residual
 
 
+COARSE = 4  # px between the samples of the coarse visibility pass (images >= 320 px wide)
+
+
+@dataclass(frozen=True)
+class _RayGrid:
+    """Camera rays of a pixel grid and the screen-space tables to bound a rectangle on it.
+
+    rays: (3, h·w) float32 (x, y, 1) in the camera, rays_hw3 the same as (h, w, 3);
+    shape: (h, w); frustum: (x_min, x_max,
+    y_min, y_max) normalized; row_ymax/row_ymin/col_xmax/col_xmin: monotone envelopes of the
+    rows' and columns' y and x, so ``searchsorted`` gives the rows/columns an interval can hit."""
+
+    rays: np.ndarray
+    rays_hw3: np.ndarray
+    shape: tuple[int, int]
+    frustum: tuple[float, float, float, float]
+    row_ymax: np.ndarray
+    row_ymin: np.ndarray
+    col_xmax: np.ndarray
+    col_xmin: np.ndarray
+
+    @classmethod
+    def of(cls, x: np.ndarray, y: np.ndarray) -> _RayGrid:
+        x, y = np.ascontiguousarray(x), np.ascontiguousarray(y)
+        xyz = np.stack([x, y, np.ones_like(x)]).astype(np.float32)
+        return cls(
+            xyz.reshape(3, -1),
+            np.ascontiguousarray(xyz.transpose(1, 2, 0)),
+            x.shape,
+            (x.min(), x.max(), y.min(), y.max()),
+            np.maximum.accumulate(y.max(axis=1)),
+            np.minimum.accumulate(y.min(axis=1)[::-1])[::-1],
+            np.maximum.accumulate(x.max(axis=0)),
+            np.minimum.accumulate(x.min(axis=0)[::-1])[::-1],
+        )
+
+
 class Renderer:
     """Renders ``world`` as seen by ``camera``: 8-bit grayscale, ``camera.height × camera.width``.
 
@@ -106,12 +145,12 @@ class Renderer:
             )
         # Rays (x, y, 1) in the camera frame: the hit parameter along them is the depth z.
         self.rays = np.stack([x, y, np.ones_like(x)]).reshape(3, -1).astype(np.float32)
-        # Screen-space bounds: which rows/columns can see a normalized-coordinate interval.
-        self.frustum = (x.min(), x.max(), y.min(), y.max())
-        self._row_ymax = np.maximum.accumulate(y.max(axis=1))
-        self._row_ymin = np.minimum.accumulate(y.min(axis=1)[::-1])[::-1]
-        self._col_xmax = np.maximum.accumulate(x.max(axis=0))
-        self._col_xmin = np.minimum.accumulate(x.min(axis=0)[::-1])[::-1]
+        self._grid = _RayGrid.of(x, y)
+        self.frustum = self._grid.frustum
+        # Large images are cast in two passes: which rectangle every COARSE-th pixel sees,
+        # then each visible rectangle only over the pixels around its coarse samples (the
+        # screen bounds of a rectangle seen at a slant cover far more than it shows).
+        self._coarse = _RayGrid.of(x[::COARSE, ::COARSE], y[::COARSE, ::COARSE]) if w >= 4 * 80 else None
         self.focal = 0.5 * (camera.fx + camera.fy)
         self.noise_sigma = float(noise_sigma)
         self.seed = int(seed)
@@ -145,10 +184,12 @@ class Renderer:
             self._noise = (bank_rng.standard_normal(2 * h * w) * self.noise_sigma + 0.5).astype(np.float32)
 
     # -----------------------------------------------------------------------------------
-    def _screen_bounds(self, R_world_cam: np.ndarray, p_world_cam: np.ndarray):
-        """Per rectangle: pixel rows/columns that may see it and its nearest depth (m).
+    def _screen_bounds(self, R_world_cam: np.ndarray, p_world_cam: np.ndarray, grid: _RayGrid | None = None):
+        """Per rectangle: pixel rows/columns of ``grid`` (default: the image) that may see it
+        and its nearest depth (m).
 
         Returns (visible indices sorted near to far, r0, r1, c0, c1, zmin) for those."""
+        grid = grid or self._grid
         pts = (self._corners - p_world_cam) @ R_world_cam  # (R, 4, 3) camera frame
         nxt = np.roll(pts, -1, axis=1)
         z, zn = pts[..., 2], nxt[..., 2]
@@ -166,13 +207,13 @@ class Renderer:
         y0 = np.where(ok, yn, big).min(axis=1)
         y1 = np.where(ok, yn, -big).max(axis=1)
         zmin = np.where(ok, cand[..., 2], big).min(axis=1)
-        fx0, fx1, fy0, fy1 = self.frustum
+        fx0, fx1, fy0, fy1 = grid.frustum
         vis = ok.any(axis=1) & (x1 >= fx0) & (x0 <= fx1) & (y1 >= fy0) & (y0 <= fy1)
         idx = np.flatnonzero(vis)
-        r0 = np.searchsorted(self._row_ymax, y0[idx], side="left")
-        r1 = np.searchsorted(self._row_ymin, y1[idx], side="right")
-        c0 = np.searchsorted(self._col_xmax, x0[idx], side="left")
-        c1 = np.searchsorted(self._col_xmin, x1[idx], side="right")
+        r0 = np.searchsorted(grid.row_ymax, y0[idx], side="left")
+        r1 = np.searchsorted(grid.row_ymin, y1[idx], side="right")
+        c0 = np.searchsorted(grid.col_xmax, x0[idx], side="left")
+        c1 = np.searchsorted(grid.col_xmin, x1[idx], side="right")
         keep = (r1 > r0) & (c1 > c0)
         idx, r0, r1, c0, c1 = idx[keep], r0[keep], r1[keep], c0[keep], c1[keep]
         order = np.argsort(zmin[idx], kind="stable")
@@ -182,20 +223,55 @@ class Renderer:
         """Ray-cast one pose. Returns (depth (h, w) m along the optical axis, map_x, map_y
         (h, w) texel edge coordinates in atlas level 0, normal_rate (h, w): |n · ray| of the
         surface hit, with ray = R_world_cam (x, y, 1)); depth is inf where no surface is hit."""
-        h, w = self.camera.height, self.camera.width
         R = np.asarray(R_world_cam, dtype=float)
         p = np.asarray(p_world_cam, dtype=float)
-        d = (R.astype(np.float32) @ self.rays).reshape(3, h, w)
-        with np.errstate(divide="ignore"):
-            inv_d = 1.0 / d
-        dens = np.float32(self.world.density)
-        dd = d * dens  # ray directions in texels per metre of depth
+        bounds = self._screen_bounds(R, p)
+        if self._coarse is not None:
+            bounds = self._refine_bounds(
+                bounds, self._trace(R, p, self._coarse, self._screen_bounds(R, p, self._coarse), True)
+            )
+        return self._trace(R, p, self._grid, bounds)
+
+    def _refine_bounds(self, bounds, coarse_ids: np.ndarray):
+        """Shrink each rectangle's pixel window to its coarse samples' box, dilated by one
+        coarse cell; drop rectangles no coarse sample sees (ones under ~COARSE px)."""
+        from scipy.ndimage import find_objects
+
+        boxes = find_objects(coarse_ids + 1)
+        keep = []
+        h, w = self._grid.shape
+        for i, (k, ra, rb, ca, cb) in enumerate(zip(*bounds[:5], strict=True)):
+            box = boxes[k] if k < len(boxes) else None
+            if box is None:
+                continue
+            rs, cs = box
+            ra = max(int(ra), (rs.start - 1) * COARSE)
+            rb = min(int(rb), rs.stop * COARSE + 1, h)
+            ca = max(int(ca), (cs.start - 1) * COARSE)
+            cb = min(int(cb), cs.stop * COARSE + 1, w)
+            if rb > ra and cb > ca:
+                keep.append((i, ra, rb, ca, cb))
+        if not keep:
+            return tuple(b[:0] for b in bounds)
+        sel, ra, rb, ca, cb = (np.array(v) for v in zip(*keep, strict=True))
+        return bounds[0][sel], ra, rb, ca, cb, bounds[5][sel]
+
+    def _trace(self, R: np.ndarray, p: np.ndarray, grid: _RayGrid, bounds, ids: bool = False):
+        """The per-rectangle hit tests over ``grid`` within ``bounds`` (see ``_screen_bounds``).
+
+        Returns (depth, map_x, map_y, normal_rate) (see ``cast``), or with ``ids`` only the
+        (h, w) int32 index of the rectangle each ray hits (−1: none)."""
+        h, w = grid.shape
+        # Ray directions in the world, in texels per metre of depth (cv2.transform is ~3x
+        # faster than a (3, 3) @ (3, n) matmul here).
+        dd = cv2.split(cv2.transform(grid.rays_hw3, (R * self.world.density).astype(np.float32)))
         depth = np.full((h, w), np.inf, np.float32)
+        rect_id = np.full((h, w), -1, np.int32) if ids else None
         map_x = np.full((h, w), -1e4, np.float32)  # off-atlas: remap's border (0)
         map_y = np.full((h, w), -1e4, np.float32)
         normal_rate = np.ones((h, w), np.float32)
         world = self.world
-        idx, r0, r1, c0, c1, zmin = self._screen_bounds(R, p)
+        idx, r0, r1, c0, c1, zmin = bounds
         # The camera centre's offset per rectangle, in atlas texels, so that a hit's atlas
         # coordinate is t·(ray·density) + offset with no further arithmetic.
         org = world.tile_origin
@@ -210,7 +286,8 @@ class Renderer:
                     continue  # everything in its bounds is already covered by nearer surfaces
                 ax = int(world.axis[k])
                 a, b = PLANE_AXES[ax]
-                t = np.float32(world.coord[k] - p[ax]) * inv_d[ax][win]
+                # Depth of the hit (the density cancels; u and v come out in texels).
+                t = np.float32((world.coord[k] - p[ax]) * world.density) / dd[ax][win]
                 u0, v0 = offset_u[k], offset_v[k]
                 u = t * dd[a][win]
                 u += u0
@@ -218,10 +295,16 @@ class Renderer:
                 v += v0
                 hit = (u >= ox[k]) & (u <= ux[k]) & (v >= oy[k]) & (v <= vy[k]) & (t > NEAR) & (t < best)
                 np.copyto(best, t, where=hit)
+                if ids:
+                    rect_id[win][hit] = k
+                    continue
                 np.copyto(map_x[win], u, where=hit)
                 np.copyto(map_y[win], v, where=hit)
-                np.copyto(normal_rate[win], d[ax][win], where=hit)
+                np.copyto(normal_rate[win], dd[ax][win], where=hit)
+        if ids:
+            return rect_id
         np.abs(normal_rate, out=normal_rate)
+        normal_rate *= np.float32(1.0 / self.world.density)
         return depth, map_x, map_y, normal_rate
 
     def render(self, R_world_cam: np.ndarray, p_world_cam: np.ndarray, frame: int = 0) -> np.ndarray:
@@ -250,15 +333,24 @@ class Renderer:
         # Pixels that hit nothing get an infinite footprint (the coarsest level; they stay black).
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             np.sqrt(normal_rate, out=normal_rate)
-            lod = depth * self._footprint
-            lod /= normal_rate
-            np.log2(lod, out=lod)
-        np.clip(lod, 0.0, self._levels - 1.001, out=lod)
-        # Trilinear: bilinear samples at the two levels around lod, blended by its fraction.
+            footprint = depth * self._footprint
+            footprint /= normal_rate
+        # Level = floor(log2 footprint) from the float's exponent (footprint = m·2ᵉ, m in
+        # [0.5, 1)), and the blend weight between the two levels linear in the footprint
+        # (2m − 1) rather than in its logarithm: smooth across levels, and no log2/exp2
+        # over a megapixel. Footprints below one texel use level 0, beyond the pyramid its top.
+        mant, expo = np.frexp(footprint)
+        level = expo - 1
+        frac = mant * np.float32(2.0)
+        frac -= np.float32(1.0)
+        low = level < 0
+        high = level > self._levels - 2
+        frac[low] = 0.0
+        frac[high] = 1.0
+        np.clip(level, 0, self._levels - 2, out=level)
+        # Trilinear: bilinear samples at the two levels around the footprint, blended by frac.
         # Level L sits below the levels before it: rows start at 2·H0·(1 − 2⁻ᴸ), scale 2⁻ᴸ.
-        level = np.floor(lod)
-        frac = lod - level
-        scale = np.exp2(-level)
+        scale = np.ldexp(np.float32(1.0), -level)
         rows = self._rows0
         img = None
         for _ in range(2):
