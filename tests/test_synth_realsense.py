@@ -192,12 +192,12 @@ def test_imu0_is_a_factory_bmi055_with_jitter_and_near_duplicate_stamps(realsens
     assert np.std(t - grid) * 1e-9 == pytest.approx(3e-4, rel=0.1)
     # the still start (2 s): white noise at the BMI055 densities, the mean at M·g + turn-on bias
     still = keep & (imu.t_ns < imu.t_ns[0] + int(1.9e9))
-    for values, density, bias, MM in (
-        (imu.gyro[still], 1.7e-4, info["true"]["turn_on_bias_gyro_rad_s"], None),
-        (imu.accel[still], 2.0e-3, info["true"]["turn_on_bias_accel_m_s2"], M),
+    f_body = realsense.motion.state(imu.t_ns[still][:1]).specific_force_body()[0]  # the rig held tilted
+    for values, density, bias, ideal in (
+        (imu.gyro[still], 1.7e-4, info["true"]["turn_on_bias_gyro_rad_s"], np.zeros(3)),
+        (imu.accel[still], 2.0e-3, info["true"]["turn_on_bias_accel_m_s2"], M @ f_body),
     ):
         np.testing.assert_allclose(values.std(axis=0), density * np.sqrt(200.0), rtol=0.12)
-        ideal = np.zeros(3) if MM is None else MM @ np.array([0.0, -9.81, 0.0])
         sigma_mean = density * np.sqrt(200.0) / np.sqrt(len(values))
         np.testing.assert_allclose(values.mean(axis=0), ideal + np.array(bias), atol=5 * sigma_mean + 2e-4)
     assert np.linalg.norm(info["true"]["turn_on_bias_gyro_rad_s"]) > 1e-3

@@ -60,7 +60,7 @@ def undistort(xd: np.ndarray, yd: np.ndarray, coeffs: np.ndarray, iterations: in
     Returns (x, y, residual) with residual the max |distort(x, y) − (xd, yd)| (normalized)."""
     k1, k2, p1, p2, k3 = coeffs
     x, y = xd.copy(), yd.copy()
-    for _ in range(iterations):
+    for _ in range(iterations if np.any(coeffs) else 0):
         fx, fy = distort(x, y, coeffs)
         ex, ey = fx - xd, fy - yd
         r2 = x * x + y * y
@@ -73,6 +73,8 @@ def undistort(xd: np.ndarray, yd: np.ndarray, coeffs: np.ndarray, iterations: in
         det = j11 * j22 - j12 * j21
         x = x - (j22 * ex - j12 * ey) / det
         y = y - (-j21 * ex + j11 * ey) / det
+        if max(np.abs(ex).max(), np.abs(ey).max()) < 1e-13:
+            break  # converged (quadratically): further steps change nothing
     fx, fy = distort(x, y, coeffs)
     residual = float(max(np.abs(fx - xd).max(), np.abs(fy - yd).max()))
     return x, y, residual

@@ -146,6 +146,9 @@ def semi_synthetic(
     out = []
     period = 1e9 / camera_rate_hz
     for k, (lo, hi) in enumerate(parts.segments):
+        # Snap to ground-truth poses: frames, IMU and truth then share one span.
+        lo = int(gt.t_ns[np.searchsorted(gt.t_ns, lo, side="left")])
+        hi = int(gt.t_ns[np.searchsorted(gt.t_ns, hi, side="right") - 1])
         n = int((hi - lo) // period) + 1
         t_cam = lo + np.round(np.arange(n) * period).astype(np.int64)
         at = gt.interpolate(t_cam)

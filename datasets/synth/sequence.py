@@ -335,9 +335,25 @@ class RealSenseFrames(RenderedFrames):
     """The ``realsense`` camera: frame ``i`` is the JPEG of :class:`Degrader`'s pixels,
     decoded; :meth:`encoded` gives the file's bytes (what ``cam0/data/*.jpg`` holds)."""
 
-    def __init__(self, degrader: Degrader, R_world_cam: np.ndarray, p_world_cam: np.ndarray):
-        super().__init__(degrader.renderer, R_world_cam, p_world_cam)
-        self.degrader = degrader
+    def __init__(self, make_degrader, R_world_cam: np.ndarray, p_world_cam: np.ndarray):
+        super().__init__(None, R_world_cam, p_world_cam)
+        self._make_degrader = make_degrader
+        self._degrader: Degrader | None = None
+
+    @property
+    def degrader(self) -> Degrader:
+        """The pixel chain, built on first use (a 1280×720 renderer takes seconds to set up)."""
+        if self._degrader is None:
+            self._degrader = self._make_degrader()
+        return self._degrader
+
+    @property
+    def renderer(self) -> Renderer:  # type: ignore[override]
+        return self.degrader.renderer
+
+    @renderer.setter
+    def renderer(self, value) -> None:  # the base class assigns it; the chain owns it here
+        pass
 
     def _jpeg(self, index: int) -> bytes:
         d = self.degrader
@@ -405,8 +421,12 @@ def synthesize_realsense(
         ]
     )
     photometric = auto_exposure(scene, d, rng)
-    renderer = Renderer(world, true_cam, noise_sigma=0.0, seed=config.seed)
-    frames = RealSenseFrames(Degrader(renderer, photometric, omega_cam, v_cam, config.seed), R_wc, p_wc)
+
+    def degrader() -> Degrader:
+        renderer = Renderer(world, true_cam, noise_sigma=0.0, seed=config.seed)
+        return Degrader(renderer, photometric, omega_cam, v_cam, config.seed)
+
+    frames = RealSenseFrames(degrader, R_wc, p_wc)
 
     timing = Timing() if config.ideal_clocks else Timing.independent()
     sim = simulate_array(
