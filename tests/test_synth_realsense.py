@@ -264,7 +264,15 @@ def test_semi_synthetic_talbot_1_renders_two_segments_around_the_tango_hole(magp
     out = tmp_path / "semi"
     assert (
         main(
-            ["synth", "--imu-from", str(magpie_dir / "talbot_ugv_1"), "--camera-rate", "1", "--out", str(out)]
+            [
+                "synth",
+                "--imu-from",
+                str(magpie_dir / "talbot_ugv_1"),
+                "--camera-rate",
+                "0.5",
+                "--out",
+                str(out),
+            ]
         )
         == 0
     )
