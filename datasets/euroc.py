@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from os import PathLike
 from pathlib import Path
 
@@ -412,14 +412,21 @@ def _link_or_copy(src: Path, dst: Path) -> None:
 
 
 def write_asl(
-    sequence: Sequence, out_dir: str | PathLike, *, progress: bool = True, link_images: bool = False
+    sequence: Sequence,
+    out_dir: str | PathLike,
+    *,
+    progress: bool = True,
+    link_images: bool = False,
+    encoded: Mapping[str, tuple[str, Callable[[int], bytes]]] | None = None,
 ) -> Path:
     """Write ``sequence`` as an EuRoC/ASL folder ``out_dir/mav0`` (lossless PNG, exact stamps).
 
     Cameras keep their names (``cam0``...), IMUs their names (``imu0``... or e.g. ``virtual``);
     ground truth goes to ``state_groundtruth_estimate0/groundtruth_tum.txt`` (TUM, exact ns).
     With ``link_images``, frames that are PNG files already (a folder reader's loader) are
-    hard-linked (or copied) instead of decoded and encoded again.
+    hard-linked (or copied) instead of decoded and encoded again. ``encoded``: per camera name,
+    (file extension, frame index → the file's bytes) for frames that come already encoded
+    (e.g. a camera's JPEGs), written as they are instead of PNG.
     Returns the ``mav0`` path. Refuses to write into a non-empty ``mav0``.
     """
     mav0 = Path(out_dir) / "mav0"
@@ -430,9 +437,13 @@ def write_asl(
     for name, cam in sequence.cameras.items():
         folder = mav0 / name
         (folder / "data").mkdir(parents=True)
-        names = [f"{t}.png" for t in cam.t_ns.tolist()]
-        files = getattr(cam.images, "paths", None) if link_images else None
+        ext, raw = (encoded or {}).get(name, (".png", None))
+        names = [f"{t}{ext}" for t in cam.t_ns.tolist()]
+        files = getattr(cam.images, "paths", None) if link_images and raw is None else None
         for i in tqdm(range(len(cam)), desc=f"writing {name}", unit="frame", disable=not progress):
+            if raw is not None:
+                (folder / "data" / names[i]).write_bytes(raw(i))
+                continue
             if files is not None and Path(files[i]).suffix.lower() == ".png":
                 _link_or_copy(Path(files[i]), folder / "data" / names[i])
                 continue
