@@ -14,7 +14,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vimu.core.types import ImuSamples, NoiseDensities
-from vimu.vio.backend import BackendParams, KeyframeState, VioBackend, imu_intervals
+from vimu.vio.backend import BackendParams, KeyframeState, VioBackend
+from vimu.vio.preintegration import imu_intervals
 
 G = 9.81
 # Forward-looking camera: cam z = body x, cam x = −body y, cam y = −body z.

@@ -15,7 +15,7 @@ import pytest
 from vimu.datasets.synth.sequence import SynthConfig, synthesize
 from vimu.eval.metrics import evaluate
 from vimu.eval.trajectory import to_evo
-from vimu.vio.backend import BackendParams, noise_used
+from vimu.vio.preintegration import noise_used
 from vimu.vio.frontend import FrontEnd
 from vimu.vio.imu_source import VirtualImu
 from vimu.vio.pipeline import run_vio
@@ -59,7 +59,7 @@ def test_alignment_recovers_gravity_speed_and_scale_while_accelerating(hallway):
     fe = FrontEnd(model)
     frames = [fe.process(int(cam.t_ns[i]), cam.image(int(i))) for i in window]
     R_src_cam, p_src_cam = source.camera_in_source(model.R_body_cam, model.p_body_cam)
-    noise = noise_used(source.noise, BackendParams())
+    noise = noise_used(source.noise)
     al = align(frames, source.samples, noise, fe.K_undistorted.K, R_src_cam, p_src_cam)
 
     p_true, v_true, up_true = _truth(syn, source, al.t_window_ns)

@@ -22,6 +22,7 @@ from vimu.core.constants import GRAVITY
 from vimu.core.errors import VimuError
 from vimu.core.sequence import PoseTrajectory
 from vimu.core.types import ImuSamples
+from vimu.vio.preintegration import imu_params
 
 # A window counts as stationary when the means of its fifths agree within these per axis:
 # vibration (a MAV's rotors, a robot's motors) averages out, rotation and acceleration do not.
@@ -133,11 +134,7 @@ def dead_reckon(
     dt = np.diff(t) * 1e-9
     if dt.max() > 1.0:
         raise VimuError(f"gap of {dt.max():.3g} s in the IMU stream", source=samples.name, field="t")
-    params = gtsam.PreintegrationParams.MakeSharedU(gravity)
-    # Covariances do not change the mean prediction; GTSAM needs them set.
-    params.setGyroscopeCovariance(1e-6 * np.eye(3))
-    params.setAccelerometerCovariance(1e-4 * np.eye(3))
-    params.setIntegrationCovariance(1e-8 * np.eye(3))
+    params = imu_params(gravity=gravity)  # covariances do not change the mean prediction
     bias = gtsam.imuBias.ConstantBias(np.asarray(accel_bias, float), np.asarray(gyro_bias, float))
     pim = gtsam.PreintegratedImuMeasurements(params, bias)
     start = gtsam.NavState(

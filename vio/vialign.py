@@ -64,8 +64,9 @@ from scipy.spatial.transform import Rotation
 
 from vimu.core.constants import GRAVITY
 from vimu.core.types import ImuSamples, NoiseDensities
-from vimu.vio.backend import imu_intervals, pose3
+from vimu.vio.backend import pose3
 from vimu.vio.frontend import FrameObservations
+from vimu.vio.preintegration import imu_params, preintegrate
 
 _UP = np.array([0.0, 0.0, 1.0])
 # rad/s: 6°/s, six times a MEMS gyro's turn-on spread; a larger estimate is not a bias.
@@ -214,6 +215,39 @@ class _Tracks:
         self.by_frame = csr_array((ones, (self.frame, m)), shape=(self.n_frames, len(m)))
 
 
+@dataclass(frozen=True)
+class _ClosedForm:
+    """Steps 1–3's solution, in the first frame's IMU frame ``I0``: frame stamps t_ns (n,),
+    the IMU increments, the kept tracks, IMU positions pos (n, 3) m and velocities vel (n, 3)
+    m/s, gravity g0 (3,) m/s², features (n_tracks, 3) m (metric), gyro_bias (3,) rad/s."""
+
+    t_ns: np.ndarray
+    inc: _Imu
+    tracks: _Tracks
+    pos: np.ndarray
+    vel: np.ndarray
+    g0: np.ndarray
+    features: np.ndarray
+    gyro_bias: np.ndarray
+
+    def summary(self, gravity_refined_src: np.ndarray) -> dict:
+        """Gyro bias [rad/s], last speed [m/s] and gravity's angle to the refined one [deg]."""
+        return {
+            "gyro_bias": self.gyro_bias.tolist(),
+            "speed_m_s": float(np.linalg.norm(self.vel[-1])),
+            "gravity_to_refined_deg": _angle_deg(-self.inc.R0k[-1].T @ self.g0, gravity_refined_src),
+        }
+
+
+@dataclass(frozen=True)
+class _Rig:
+    """The camera: K (3, 3) px pinhole of the tracks' uv, R_src_cam (3, 3), p_src_cam (3,) m."""
+
+    K: np.ndarray
+    R_src_cam: np.ndarray
+    p_src_cam: np.ndarray
+
+
 def align(
     frames: Sequence[FrameObservations],
     imu: ImuSamples,
@@ -242,10 +276,7 @@ def align(
     if imu.t_ns[0] > t_ns[0] or imu.t_ns[-1] < t_ns[-1]:
         raise AlignmentFailed("the IMU does not cover the window's frames")
     t = (t_ns - t_ns[0]) * 1e-9
-    pim_params = gtsam.PreintegrationParams.MakeSharedU(gravity)
-    pim_params.setGyroscopeCovariance(noise.gyro_white**2 * np.eye(3))
-    pim_params.setAccelerometerCovariance(noise.accel_white**2 * np.eye(3))
-    pim_params.setIntegrationCovariance(1e-8 * np.eye(3))
+    pim_params = imu_params(noise, integration_sigma=1e-4, gravity=gravity)
     tracks = _tracks(frames, p)
     _check_translation(frames, p)
 
@@ -256,14 +287,8 @@ def align(
     v0, g0, scale = _linear_alignment(t, inc, centres, p_src_cam, gravity)
     pos = scale * centres - inc.R0k @ p_src_cam
     vel = v0 + t[:, None] * g0 + inc.V0k
-    closed = {
-        "gyro_bias": gyro_bias.tolist(),
-        "speed_m_s": float(np.linalg.norm(vel[-1])),
-        "up_src": -inc.R0k[-1].T @ g0 / gravity,
-    }
-    return _refine(
-        t_ns, inc, tracks, pos, vel, g0, scale * features, gyro_bias, K, R_src_cam, p_src_cam, p, closed
-    )
+    closed = _ClosedForm(t_ns, inc, tracks, pos, vel, g0, scale * features, gyro_bias)
+    return _refine(closed, _Rig(np.asarray(K, dtype=float), R_src_cam, p_src_cam), p)
 
 
 def _spaced(t_ns: np.ndarray, interval_s: float) -> np.ndarray:
@@ -280,13 +305,9 @@ def _increments(imu: ImuSamples, t_ns: np.ndarray, pim_params, gyro_bias: np.nda
     R0k = np.tile(np.eye(3), (n, 1, 1))
     P0k, V0k, pims = np.zeros((n, 3)), np.zeros((n, 3)), []
     bias = gtsam.imuBias.ConstantBias(np.zeros(3), gyro_bias)
-    # GTSAM integrates one sample per call: one preintegration per frame interval, composed
-    # into increments from the first frame.
+    # One preintegration per frame interval, composed into increments from the first frame.
     for k in range(n - 1):
-        gyro, accel, dt = imu_intervals(imu, int(t_ns[k]), int(t_ns[k + 1]))
-        pim = gtsam.PreintegratedImuMeasurements(pim_params, bias)
-        for wk, ak, dk in zip(gyro, accel, dt, strict=True):
-            pim.integrateMeasurement(ak, wk, dk)
+        pim = preintegrate(pim_params, imu, int(t_ns[k]), int(t_ns[k + 1]), bias)
         pims.append(pim)
         P0k[k + 1] = P0k[k] + V0k[k] * pim.deltaTij() + R0k[k] @ pim.deltaPij()
         V0k[k + 1] = V0k[k] + R0k[k] @ pim.deltaVij()
@@ -509,9 +530,11 @@ def _level(R_world_src: np.ndarray) -> np.ndarray:
     return R.as_matrix() @ R_world_src.T
 
 
-def _refine(t_ns, inc, tr, pos, vel, g0, features, gyro_bias, K, R_src_cam, p_src_cam, p, closed):
-    """Step 4 from the closed form (positions, velocities (n, 3), gravity, features (n_tracks,
-    3), all in ``I0``); the aligned state at the last frame."""
+def _refine(closed: _ClosedForm, rig: _Rig, p: AlignmentParams) -> Alignment:
+    """Step 4 from the closed form; the aligned state at the last frame."""
+    t_ns, inc, tr, g0, gyro_bias = closed.t_ns, closed.inc, closed.tracks, closed.g0, closed.gyro_bias
+    K, R_src_cam, p_src_cam = rig.K, rig.R_src_cam, rig.p_src_cam
+    pos, vel, features = closed.pos, closed.vel, closed.features
     n = t_ns.size
     # World of the refinement: gravity along −Z, the origin and yaw of I0.
     R_w0 = Rotation.align_vectors([_UP], [-g0])[0].as_matrix()
@@ -608,11 +631,7 @@ def _refine(t_ns, inc, tr, pos, vel, g0, features, gyro_bias, K, R_src_cam, p_sr
         tracks=int(landmarks.size),
         observations=int(ok.sum()),
         reprojection_rms_px=float(np.sqrt(np.mean(np.sum(residuals**2, axis=1)))),
-        closed_form={
-            "gyro_bias": closed["gyro_bias"],
-            "speed_m_s": closed["speed_m_s"],
-            "gravity_to_refined_deg": _angle_deg(closed["up_src"], R_last.T @ _UP),
-        },
+        closed_form=closed.summary(R_last.T @ _UP),
     )
     speed = float(np.linalg.norm(aligned.v_world))
     if aligned.speed_sigma > max(p.max_speed_rel_sigma * speed, p.min_speed_sigma):
