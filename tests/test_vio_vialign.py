@@ -15,10 +15,10 @@ import pytest
 from vimu.datasets.synth.sequence import SynthConfig, synthesize
 from vimu.eval.metrics import evaluate
 from vimu.eval.trajectory import to_evo
-from vimu.vio.preintegration import noise_used
 from vimu.vio.frontend import FrontEnd
 from vimu.vio.imu_source import VirtualImu
 from vimu.vio.pipeline import run_vio
+from vimu.vio.preintegration import noise_used
 from vimu.vio.vialign import AlignmentFailed, align
 
 START_S = 3.5  # accelerating: 1.5 s into the 2 s ramp
