@@ -5,7 +5,7 @@ must not import ``vimu.datasets``.
 A run folder holds ``trajectory.tum`` (body poses in the VIO world frame, since ground truth
 is of the body), ``trajectory_src.tum`` (the IMU source's own frame), ``timing.json``
 (per-module seconds, real-time factor), ``run.json`` (IMU source, noise model, back-end
-counters, initialization) and ``config.resolved.yaml``.
+counters, initialization, ``vision`` health) and ``config.resolved.yaml``.
 """
 
 from __future__ import annotations
@@ -90,6 +90,8 @@ def write_run(out: str | PathLike, config: RunConfig, source: ImuSource, result:
         "initialization": result.init,
         "stats": result.stats,
     }
+    if result.vision is not None:
+        run["vision"] = result.vision.to_dict()
     (out / "run.json").write_text(json.dumps(run, indent=2, default=str))
     dump(config, out / "config.resolved.yaml")
     return out

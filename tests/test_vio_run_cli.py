@@ -13,7 +13,7 @@ from vimu.main import main
 
 
 @pytest.mark.shared_data
-def test_run_writes_the_run_folder(magpie_dir, tmp_path):
+def test_run_writes_the_run_folder(magpie_dir, tmp_path, capsys):
     config = tmp_path / "drive.yaml"
     config.write_text(
         yaml.safe_dump(
@@ -35,6 +35,21 @@ def test_run_writes_the_run_folder(magpie_dir, tmp_path):
     resolved = yaml.safe_load((out / "config.resolved.yaml").read_text())
     assert resolved["init"]["window_s"] == 1.5 and resolved["backend"]["lag_s"] == 3.0
     assert json.loads((out / "timing.json").read_text())["sequence_s"] > 60.0
+    # No camera: an IMU-only track, which --strict refuses (exit 3) after writing it.
+    assert "vision: imu_only" in capsys.readouterr().out
+    strict = tmp_path / "strict"
+    args = [
+        "run",
+        str(config),
+        "--out",
+        str(strict),
+        "--no-progress",
+        "--strict",
+        "--set",
+        "run.duration_s=5",
+    ]
+    assert main(args) == 3
+    assert (strict / "trajectory.tum").is_file()
 
 
 def test_bad_config_is_one_line_and_exit_2(tmp_path, capsys):
@@ -61,9 +76,11 @@ def test_vio_on_real_stationary_euroc_frames_stays_put(euroc_dir, tmp_path):
         )
     )
     out = tmp_path / "run"
-    assert main(["run", str(config), "--out", str(out), "--no-progress"]) == 0
+    # --strict: the camera constrained the run (standing still, every keyframe confirmed by it).
+    assert main(["run", str(config), "--out", str(out), "--no-progress", "--strict"]) == 0
     info = json.loads((out / "run.json").read_text())
     assert info["mode"] == "vio" and info["stats"]["smoother_resets"] == 0
+    assert info["vision"]["status"] == "vio" and info["vision"]["imu_only_fraction"] <= 0.2
     assert info["stats"]["zero_velocity_keyframes"] >= 3
     traj = read_tum(out / "trajectory_src.tum")
     assert np.linalg.norm(traj.p_world_body - traj.p_world_body[0], axis=1).max() < 0.02

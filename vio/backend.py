@@ -2,8 +2,8 @@
 
 Read it top to bottom like GTSAM's Python examples:
 
-1. ``imu_params``: continuous-time densities² (CONVENTIONS: noise) times an explicit,
-   reported inflation factor → ``PreintegrationCombinedParams``.
+1. ``vimu.vio.preintegration.combined_params``: continuous-time densities² (CONVENTIONS:
+   noise) times an explicit, reported inflation factor → ``PreintegrationCombinedParams``.
 2. ``VioBackend.initialize``: priors on the first state X(0), V(0), B(0) (fixed sigmas, or
    the covariances a visual–inertial alignment measured, ``InitialPrior``).
 3. ``VioBackend.add_keyframe``: preintegrate the IMU since the last keyframe
@@ -36,7 +36,7 @@ carries on rather than aborting the run.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import gtsam
 import numpy as np
@@ -51,12 +51,8 @@ from gtsam.symbol_shorthand import B, L, V, X
 from vimu.core.constants import GRAVITY
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuSamples, NoiseDensities
-
-# Bias random walks below these are floored: with a walk as small as a good MEMS part's
-# (1e-6 rad/s²/√Hz) iSAM2's Cholesky reports the window indeterminate, and an Allan fit often
-# reports 0 for a walk hidden under bias instability. Reported in ``VioBackend.noise_used``.
-MIN_GYRO_WALK = 1e-5  # rad/s²/√Hz
-MIN_ACCEL_WALK = 1e-4  # m/s³/√Hz
+from vimu.vio.landmarks import Track, gate_px, pnp, reprojection_px, triangulate
+from vimu.vio.preintegration import combined_params, imu_intervals, integrate, noise_used
 
 
 @dataclass(frozen=True)
@@ -70,7 +66,14 @@ class BackendParams:
     pixel_sigma: px, isotropic measurement sigma. huber_k: Huber threshold in σ units.
     min_track_obs: keyframe observations before a track becomes a landmark.
     min_parallax_deg: minimum angle between the first and last ray of a new landmark.
-    max_reproj_px: triangulation acceptance and the gate for later observations (px).
+    max_reproj_px: px, triangulation acceptance in a view the camera constrained, and a third
+        of the gate for later observations.
+    gate_growth_s, max_gate_px: a view whose pose has gone ``t`` s without visual factors is
+        accepted within ``max_reproj_px·(1 + t/gate_growth_s)``, at most ``max_gate_px``
+        (``vimu.vio.landmarks.gate_px``).
+    relocalize: PnP of a new keyframe against the live landmarks it sees when the IMU
+        prediction reprojects them worse than ``max_reproj_px`` (median); pnp_min_inliers:
+        inliers that PnP needs (and at least half the landmarks seen).
     min_depth_m, max_depth_m: accepted landmark depth range in every observing camera.
     landmark_prior_sigma: m, weak isotropic prior on a new landmark at its triangulation.
     zero_velocity: add zero-velocity + no-motion factors when IMU and image both say still.
@@ -95,6 +98,10 @@ class BackendParams:
     min_track_obs: int = 3
     min_parallax_deg: float = 3.0
     max_reproj_px: float = 3.0
+    gate_growth_s: float = 0.5
+    max_gate_px: float = 15.0
+    relocalize: bool = True
+    pnp_min_inliers: int = 8
     min_depth_m: float = 0.2
     max_depth_m: float = 40.0
     landmark_prior_sigma: float = 2.0
@@ -124,49 +131,6 @@ class BackendParams:
                 raise VimuError("must be positive", source="backend", field=name)
         if self.min_track_obs < 2:
             raise VimuError("must be at least 2", source="backend", field="min_track_obs")
-
-
-def noise_used(noise: NoiseDensities, params: BackendParams) -> NoiseDensities:
-    """The densities the factors use: inflation × source densities, walks floored."""
-    k = params.noise_inflation
-    return NoiseDensities(
-        k * noise.gyro_white,
-        max(k * noise.gyro_walk, MIN_GYRO_WALK),
-        k * noise.accel_white,
-        max(k * noise.accel_walk, MIN_ACCEL_WALK),
-    )
-
-
-def imu_params(noise: NoiseDensities, params: BackendParams) -> gtsam.PreintegrationCombinedParams:
-    """GTSAM preintegration parameters: densities² × inflation² (continuous time, SI)."""
-    k2 = params.noise_inflation**2
-    I3 = np.eye(3)
-    p = gtsam.PreintegrationCombinedParams.MakeSharedU(params.gravity)
-    p.setGyroscopeCovariance(k2 * noise.gyro_white**2 * I3)
-    p.setAccelerometerCovariance(k2 * noise.accel_white**2 * I3)
-    used = noise_used(noise, params)
-    p.setBiasOmegaCovariance(used.gyro_walk**2 * I3)
-    p.setBiasAccCovariance(used.accel_walk**2 * I3)
-    p.setIntegrationCovariance(params.integration_sigma**2 * I3)
-    return p
-
-
-def imu_intervals(samples: ImuSamples, t0_ns: int, t1_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Zero-order-hold pieces of the IMU signal covering exactly ``[t0_ns, t1_ns]``.
-
-    Returns gyro (m, 3) rad/s, accel (m, 3) m/s² and dt (m,) s: each piece holds the latest
-    sample at or before its start (the first piece uses the sample before ``t0_ns`` if any).
-    """
-    t = samples.t_ns
-    lo = int(np.searchsorted(t, t0_ns, side="right")) - 1
-    hi = int(np.searchsorted(t, t1_ns, side="left"))
-    lo = max(lo, 0)
-    idx = np.arange(lo, max(hi, lo + 1))
-    starts = np.clip(t[idx], t0_ns, t1_ns)
-    ends = np.append(starts[1:], t1_ns)
-    dt = (ends - starts) * 1e-9
-    keep = dt > 0
-    return samples.gyro[idx][keep], samples.accel[idx][keep], dt[keep]
 
 
 def pose3(R: np.ndarray, p: np.ndarray) -> gtsam.Pose3:
@@ -211,14 +175,6 @@ class InitialPrior:
     bias_sigma: np.ndarray
 
 
-@dataclass
-class _Track:
-    """Keyframe observations of one front-end track: (keyframe index, uv (2,) px)."""
-
-    observations: list[tuple[int, np.ndarray]] = field(default_factory=list)
-    landmark: int | None = None
-
-
 class VioBackend:
     """Keyframe VIO over an IMU source; see the module docstring for the graph.
 
@@ -239,8 +195,10 @@ class VioBackend:
         self.params = params or BackendParams()
         self.imu = imu
         self.noise = noise
-        self.pim_params = imu_params(noise, self.params)
-        self.noise_used = noise_used(noise, self.params)
+        self.pim_params = combined_params(
+            noise, self.params.noise_inflation, self.params.integration_sigma, self.params.gravity
+        )
+        self.noise_used = noise_used(noise, self.params.noise_inflation)
         self.imu_rate_hz = float(1e9 / np.median(np.diff(imu.t_ns))) if len(imu) > 1 else 1.0
         K = np.asarray(K, dtype=float)
         self.K = gtsam.Cal3_S2(K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2])
@@ -252,7 +210,8 @@ class VioBackend:
         self.landmark_prior = gtsam.noiseModel.Isotropic.Sigma(3, self.params.landmark_prior_sigma)
         self.t_ns: list[int] = []  # keyframe stamps
         self.states: list[KeyframeState] = []  # latest estimate of every keyframe
-        self.tracks: dict[int, _Track] = {}
+        self.tracks: dict[int, Track] = {}
+        self._live: set[int] = set()  # landmarks in the smoother's window
         self.n_landmarks = 0
         self.estimate = gtsam.Values()
         self.stats: dict[str, int] = {
@@ -264,6 +223,8 @@ class VioBackend:
             "zero_velocity_keyframes": 0,
             "imu_only_keyframes": 0,
             "smoother_resets": 0,
+            "pnp_relocalizations": 0,
+            "dropped_views": 0,
         }
         # Wall-clock seconds per stage, summed over keyframes (reported in timing.json).
         self.timing = {"imu_preintegration": 0.0, "visual_factors": 0.0, "smoother_update": 0.0}
@@ -297,17 +258,49 @@ class VioBackend:
         never tighter than the stationary start's sigmas, and yaw keeps ``prior_rot_sigma``
         (it is the gauge, unobservable).
         """
-        p = self.params
         self.t_ns = [int(t_ns)]
         self.states = [state]
+        self._kf_factors, self._kf_still, self._kf_landmarks = [0], [stationary or prior is not None], [0]
+        self._kf_since_visual = [0.0]
+        self._last_visual_ns = int(t_ns)
+        vel_sigma = self.params.prior_vel_sigma_static if stationary else self.params.prior_vel_sigma_moving
+        self._anchor(0, state, vel_sigma, prior)
+        self.stats["keyframes"] = 1
+
+    def restart(self, state: KeyframeState, prior: InitialPrior | None = None) -> None:
+        """Rebuild the visual part at the newest keyframe (re-initialization): a new smoother
+        anchored at ``state`` with ``prior`` (an alignment's covariances; None: the old
+        smoother's marginals of that keyframe, the IMU state kept), no tracks or landmarks."""
+        i = len(self.t_ns) - 1
+        if prior is None:
+            prior = self._marginals(i)
+        self.states[i] = state
+        self._anchor(i, state, self.params.prior_vel_sigma_moving, prior)
+
+    def _marginals(self, i: int) -> InitialPrior | None:
+        """The smoother's marginal covariances of keyframe i (None if GTSAM cannot give them):
+        what a restart keeps of the IMU state's uncertainty."""
+        try:
+            cov_x = self.smoother.marginalCovariance(X(i))
+            cov_v = self.smoother.marginalCovariance(V(i))
+            cov_b = self.smoother.marginalCovariance(B(i))
+        except RuntimeError:
+            return None
+        return InitialPrior(cov_x[:3, :3], cov_v, np.sqrt(np.diag(cov_b)))
+
+    def _anchor(self, i: int, state: KeyframeState, vel_sigma: float, prior: InitialPrior | None) -> None:
+        """A new smoother whose only factors are priors on X(i), V(i), B(i) at ``state``
+        (velocity σ ``vel_sigma`` m/s, or the measured ``prior``)."""
+        p = self.params
         self.smoother = self._new_smoother()
+        self.tracks.clear()
+        self._live.clear()
         bias = gtsam.imuBias.ConstantBias(state.accel_bias, state.gyro_bias)
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         pose = pose3(state.R_world_src, state.p_world_src)
         bias_sigma = np.r_[[p.prior_accel_bias_sigma] * 3, [p.prior_gyro_bias_sigma] * 3]
         if prior is None:
-            vel_sigma = p.prior_vel_sigma_static if stationary else p.prior_vel_sigma_moving
             pose_noise = gtsam.noiseModel.Diagonal.Sigmas(
                 np.r_[[p.prior_rot_sigma] * 3, [p.prior_pos_sigma] * 3]
             )
@@ -324,14 +317,18 @@ class VioBackend:
                 _floored(prior.velocity_cov, p.prior_vel_sigma_static)
             )
             bias_sigma = np.maximum(prior.bias_sigma, bias_sigma)
-        graph.add(gtsam.PriorFactorPose3(X(0), pose, pose_noise))
-        graph.add(gtsam.PriorFactorVector(V(0), state.v_world, vel_noise))
-        graph.add(gtsam.PriorFactorConstantBias(B(0), bias, gtsam.noiseModel.Diagonal.Sigmas(bias_sigma)))
-        values.insert(X(0), pose)
-        values.insert(V(0), state.v_world)
-        values.insert(B(0), bias)
-        self._update(graph, values, {X(0): 0.0, V(0): 0.0, B(0): 0.0})
-        self.stats["keyframes"] = 1
+        graph.add(gtsam.PriorFactorPose3(X(i), pose, pose_noise))
+        graph.add(gtsam.PriorFactorVector(V(i), state.v_world, vel_noise))
+        graph.add(gtsam.PriorFactorConstantBias(B(i), bias, gtsam.noiseModel.Diagonal.Sigmas(bias_sigma)))
+        values.insert(X(i), pose)
+        values.insert(V(i), state.v_world)
+        values.insert(B(i), bias)
+        stamp = self._t(self.t_ns[i])
+        timestamps = FixedLagSmootherKeyTimestampMap()
+        for key in (X(i), V(i), B(i)):
+            timestamps.insert((key, stamp))
+        self.smoother.update(graph, values, timestamps)
+        self.estimate = self.smoother.calculateEstimate()
 
     # -- one keyframe -----------------------------------------------------------------------
 
@@ -348,40 +345,45 @@ class VioBackend:
         prev = self.states[-1]
         bias_prev = gtsam.imuBias.ConstantBias(prev.accel_bias, prev.gyro_bias)
 
-        # 1. Preintegrate the IMU between the keyframes (GTSAM integrates one sample per call).
+        # 1. Preintegrate the IMU between the keyframes.
         tic = time.perf_counter()
         gyro, accel, dt = imu_intervals(self.imu, t_prev, t_ns)
         if dt.size == 0:
             raise VimuError(
                 f"no IMU samples between keyframes at {t_prev} and {t_ns} ns", source=self.imu.name, field="t"
             )
-        pim = gtsam.PreintegratedCombinedMeasurements(self.pim_params, bias_prev)
-        for w, a, d in zip(gyro, accel, dt, strict=True):
-            pim.integrateMeasurement(a, w, d)
+        pim = integrate(gtsam.PreintegratedCombinedMeasurements(self.pim_params, bias_prev), gyro, accel, dt)
 
-        # 2. Predict the new state (initial values) and add the IMU factor.
+        # 2. Predict the new state and add the IMU factor.
         nav = pim.predict(gtsam.NavState(pose3(prev.R_world_src, prev.p_world_src), prev.v_world), bias_prev)
         self.t_ns.append(int(t_ns))
+        self._kf_factors.append(0)
+        self._kf_since_visual.append((t_ns - self._last_visual_ns) * 1e-9)
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         graph.add(gtsam.CombinedImuFactor(X(i - 1), V(i - 1), X(i), V(i), B(i - 1), B(i), pim))
-        values.insert(X(i), nav.pose())
-        values.insert(V(i), nav.velocity())
-        values.insert(B(i), bias_prev)
         stamp = self._t(t_ns)
         stamps = {X(i): stamp, V(i): stamp, B(i): stamp}
         toc = time.perf_counter()
         self.timing["imu_preintegration"] += toc - tic
 
-        # 3. Visual factors (and landmark bookkeeping).
+        # 3. The pose the landmarks see, if the prediction disagrees with them (PnP); it is the
+        #    initial value of X(i) and the pose new observations are gated and triangulated with.
         track_ids = np.asarray(track_ids, dtype=np.int64).reshape(-1)
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
-        n_visual = self._add_visual(i, nav.pose(), track_ids, uv, graph, values, stamps, stamp)
+        pose_i = self._relocalize(i, nav.pose(), track_ids, uv)
+        values.insert(X(i), pose_i)
+        values.insert(V(i), nav.velocity())
+        values.insert(B(i), bias_prev)
+
+        # 4. Visual factors (and landmark bookkeeping).
+        n_visual = self._add_visual(i, pose_i, track_ids, uv, graph, values, stamps, stamp)
         if n_visual == 0:
             self.stats["imu_only_keyframes"] += 1
 
-        # 4. Zero velocity while the IMU and the image both say the vehicle stands still.
-        if self.params.zero_velocity and self._is_still(gyro, accel, prev.gyro_bias, track_ids, uv):
+        # 5. Zero velocity while the IMU and the image both say the vehicle stands still.
+        still = self.params.zero_velocity and self._is_still(gyro, accel, prev.gyro_bias, track_ids, uv)
+        if still:
             graph.add(gtsam.PriorFactorVector(V(i), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 0.01)))
             graph.add(
                 gtsam.BetweenFactorPose3(
@@ -389,31 +391,87 @@ class VioBackend:
                 )
             )
             self.stats["zero_velocity_keyframes"] += 1
+        self._kf_still.append(bool(still))
+        if still:  # the image confirms the pose: as good as a visual update
+            self._last_visual_ns = int(t_ns)
+            self._kf_since_visual[i] = 0.0
         self._last_uv = dict(zip(track_ids.tolist(), uv, strict=True))
 
         tic = time.perf_counter()
         self.timing["visual_factors"] += tic - toc
 
-        # 5. Smooth.
+        # 6. Smooth.
         self.states.append(
             KeyframeState(
                 int(t_ns),
-                nav.pose().rotation().matrix(),
-                nav.pose().translation(),
+                pose_i.rotation().matrix(),
+                pose_i.translation(),
                 nav.velocity(),
                 prev.accel_bias,
                 prev.gyro_bias,
             )
         )
         self._update(graph, values, stamps)
+        self._live = {j for j in self._live if self.estimate.exists(L(j))}
+        self._kf_landmarks.append(len(self._live))
         self.timing["smoother_update"] += time.perf_counter() - tic
         self.stats["keyframes"] += 1
         return self.states[-1]
+
+    # -- health -----------------------------------------------------------------------------
+
+    @property
+    def imu_only_s(self) -> float:
+        """s from the last keyframe with visual factors (or a restart) to the newest keyframe."""
+        return (self.t_ns[-1] - self._last_visual_ns) * 1e-9
+
+    def keyframe_records(self) -> dict[str, np.ndarray]:
+        """Per keyframe: t_ns (n,) int64, projection factors on it (n,), zero-velocity flag (n,)
+        (the first keyframe: whether its initialization measured its state) and live landmarks
+        after its update (n,)."""
+        return {
+            "t_ns": np.array(self.t_ns, dtype=np.int64),
+            "factors": np.array(self._kf_factors),
+            "still": np.array(self._kf_still, dtype=bool),
+            "landmarks": np.array(self._kf_landmarks),
+        }
 
     # -- pieces -----------------------------------------------------------------------------
 
     def _camera(self, pose_world_src: gtsam.Pose3) -> gtsam.PinholeCameraCal3_S2:
         return gtsam.PinholeCameraCal3_S2(pose_world_src.compose(self.src_P_cam), self.K)
+
+    def _gate(self, k: int, base: float) -> float:
+        p = self.params
+        return gate_px(base, self._kf_since_visual[k], p.gate_growth_s, p.max_gate_px)
+
+    def _relocalize(
+        self, i: int, predicted: gtsam.Pose3, track_ids: np.ndarray, uv: np.ndarray
+    ) -> gtsam.Pose3:
+        """``predicted`` (``T_world_src``), or the pose PnP finds from the live landmarks the
+        keyframe sees when the prediction reprojects them worse than ``max_reproj_px`` (median)."""
+        p = self.params
+        if not p.relocalize:
+            return predicted
+        rows, points = [], []
+        for k, tid in enumerate(track_ids.tolist()):
+            track = self.tracks.get(tid)
+            if track is not None and track.landmark is not None and self.estimate.exists(L(track.landmark)):
+                rows.append(k)
+                points.append(self.estimate.atPoint3(L(track.landmark)))
+        if len(rows) < p.pnp_min_inliers:
+            return predicted
+        points, z = np.array(points), uv[rows]
+        K = self.K.K()
+        predicted_err = reprojection_px(predicted.compose(self.src_P_cam), K, points, z)
+        if np.median(predicted_err) <= p.max_reproj_px:
+            return predicted
+        found = pnp(points, z, K, p.max_reproj_px, max(p.pnp_min_inliers, len(rows) // 2))
+        if found is None or found.median_px >= np.median(predicted_err):
+            return predicted
+        self.stats["pnp_relocalizations"] += 1
+        self._kf_since_visual[i] = 0.0  # the landmarks now pin this pose
+        return found.pose.compose(self.src_P_cam.inverse())
 
     def _pose(self, k: int, current: int, current_pose: gtsam.Pose3) -> gtsam.Pose3 | None:
         """Pose of keyframe k if it can take new factors (None once it is leaving the window)."""
@@ -430,14 +488,15 @@ class VioBackend:
         p = self.params
         added = 0
         camera_i = self._camera(pose_i)
+        gate_i = 3.0 * self._gate(i, p.max_reproj_px)
         seen = set(track_ids.tolist())
         for tid, z in zip(track_ids.tolist(), uv, strict=True):
-            track = self.tracks.setdefault(tid, _Track())
+            track = self.tracks.setdefault(tid, Track())
             if track.landmark is not None and not self.estimate.exists(L(track.landmark)):
                 track.landmark, track.observations = None, []  # its landmark left the window
             if track.landmark is not None:
                 point = self.estimate.atPoint3(L(track.landmark))
-                if not self._reprojects(camera_i, point, z, 3.0 * p.max_reproj_px):
+                if not self._reprojects(camera_i, point, z, gate_i):
                     self.stats["gated_observations"] += 1
                     continue
                 graph.add(self._factor(z, i, track.landmark))
@@ -450,31 +509,48 @@ class VioBackend:
             track.observations = [(k, zk) for k, zk, _ in obs]
             if len(obs) < p.min_track_obs or self._ray_angle_deg(obs[0], obs[-1]) < p.min_parallax_deg:
                 continue
-            point = self._triangulate(obs)
-            if point is None:
+            tri = triangulate(
+                [pose.compose(self.src_P_cam) for _, _, pose in obs],
+                self.K,
+                [zk for _, zk, _ in obs],
+                np.array([self._gate(k, p.max_reproj_px) for k, _, _ in obs]),
+                p.min_depth_m,
+                p.max_depth_m,
+            )
+            if tri is None:
                 self.stats["rejected_triangulations"] += 1
                 continue
             j = self.n_landmarks
             self.n_landmarks += 1
             track.landmark = j
-            values.insert(L(j), point)
+            self._live.add(j)
+            values.insert(L(j), tri.point)
             # A weak prior keeps a landmark whose rays are nearly parallel (or that iSAM2
             # briefly moves behind a camera, where the projection Jacobian is zero) from
             # making the system indeterminate; it is loose against the rays' information.
-            graph.add(gtsam.PriorFactorPoint3(L(j), point, self.landmark_prior))
+            graph.add(gtsam.PriorFactorPoint3(L(j), tri.point, self.landmark_prior))
             stamps[L(j)] = stamp
-            for k, zk, _ in obs:
-                graph.add(self._factor(zk, k, j))
-                added += 1
+            for (k, zk, _), keep in zip(obs, tri.kept, strict=True):
+                if keep:
+                    graph.add(self._factor(zk, k, j))
+                    added += 1
+                else:
+                    self.stats["dropped_views"] += 1
             track.observations = []
             self.stats["landmarks"] += 1
         # Tracks the front end no longer reports are finished.
         for tid in [t for t in self.tracks if t not in seen]:
             del self.tracks[tid]
         self.stats["projection_factors"] += added
+        if self._kf_factors[i] > 0:
+            self._last_visual_ns = self.t_ns[i]
+            self._kf_since_visual[i] = 0.0
         return added
 
     def _factor(self, z: np.ndarray, k: int, j: int) -> gtsam.GenericProjectionFactorCal3_S2:
+        self._kf_factors[k] += 1
+        if k != len(self.t_ns) - 1:
+            self._kf_since_visual[k] = 0.0
         return gtsam.GenericProjectionFactorCal3_S2(z, self.pixel_noise, X(k), L(j), self.K, self.src_P_cam)
 
     @staticmethod
@@ -496,23 +572,6 @@ class VioBackend:
             r = pose.compose(self.src_P_cam).rotation().matrix() @ (Kinv @ np.r_[z, 1.0])
             rays.append(r / np.linalg.norm(r))
         return float(np.degrees(np.arccos(np.clip(rays[0] @ rays[1], -1.0, 1.0))))
-
-    def _triangulate(self, obs: list[tuple[int, np.ndarray, gtsam.Pose3]]) -> np.ndarray | None:
-        """DLT + Gauss–Newton triangulation from the current estimates, with acceptance tests."""
-        p = self.params
-        cam_poses = [pose.compose(self.src_P_cam) for _, _, pose in obs]
-        try:
-            zs = gtsam.Point2Vector([z for _, z, _ in obs])
-            point = gtsam.triangulatePoint3(gtsam.Pose3Vector(cam_poses), self.K, zs, 1e-9, True)
-        except RuntimeError:
-            return None
-        depths = np.array([c.transformTo(point)[2] for c in cam_poses])
-        if np.any(depths < p.min_depth_m) or np.any(depths > p.max_depth_m):
-            return None
-        for c, (_, z, _) in zip(cam_poses, obs, strict=True):
-            if np.linalg.norm(gtsam.PinholeCameraCal3_S2(c, self.K).project(point) - z) > p.max_reproj_px:
-                return None
-        return point
 
     def _is_still(self, gyro, accel, gyro_bias, track_ids, uv) -> bool:
         """IMU quiet (mean rate ≈ bias, mean specific force unchanged) and the image static."""
@@ -565,33 +624,7 @@ class VioBackend:
             )
 
     def _reset(self) -> None:
-        """Restart the smoother at the newest keyframe with priors from its last estimate."""
+        """Restart the smoother at the newest keyframe with loose priors from its last estimate."""
         self.stats["smoother_resets"] += 1
-        i = len(self.t_ns) - 1
-        s = self.states[-1]
-        p = self.params
-        self.smoother = self._new_smoother()
-        self.tracks.clear()
-        graph = gtsam.NonlinearFactorGraph()
-        values = gtsam.Values()
-        pose = pose3(s.R_world_src, s.p_world_src)
-        bias = gtsam.imuBias.ConstantBias(s.accel_bias, s.gyro_bias)
-        graph.add(gtsam.PriorFactorPose3(X(i), pose, gtsam.noiseModel.Isotropic.Sigma(6, 0.01)))
-        graph.add(gtsam.PriorFactorVector(V(i), s.v_world, gtsam.noiseModel.Isotropic.Sigma(3, 0.1)))
-        graph.add(
-            gtsam.PriorFactorConstantBias(
-                B(i),
-                bias,
-                gtsam.noiseModel.Diagonal.Sigmas(
-                    np.r_[[p.prior_accel_bias_sigma] * 3, [p.prior_gyro_bias_sigma] * 3]
-                ),
-            )
-        )
-        values.insert(X(i), pose)
-        values.insert(V(i), s.v_world)
-        values.insert(B(i), bias)
-        timestamps = FixedLagSmootherKeyTimestampMap()
-        for key in (X(i), V(i), B(i)):
-            timestamps.insert((key, self._t(self.t_ns[i])))
-        self.smoother.update(graph, values, timestamps)
-        self.estimate = self.smoother.calculateEstimate()
+        # The estimate was sound until the update failed: a tight velocity prior keeps it.
+        self._anchor(len(self.t_ns) - 1, self.states[-1], 0.1, None)

@@ -18,6 +18,7 @@ Schema (every key but ``dataset.path`` and ``imu_source`` has a default)::
       start_s: 0.0                      # skip this much of the recording
       duration_s: null                  # process at most this much (null: all)
       max_keyframe_interval_s: 0.5      # IMU-only keyframe when the camera gives none
+      reinitialize: true                # rebuild the visual part when the camera stops constraining
     frontend: {...}                     # vimu.vio.frontend.FrontEndParams fields
     backend: {...}                      # vimu.vio.backend.BackendParams fields
 
@@ -39,6 +40,7 @@ from vimu.core.yamlfile import read_yaml_mapping
 from vimu.vio.backend import BackendParams
 from vimu.vio.frontend import FrontEndParams
 from vimu.vio.imu_source import parse_noise
+from vimu.vio.initializer import ReinitPolicy
 
 FORMATS = ("asl", "magpie", "bag")
 
@@ -48,7 +50,7 @@ DEFAULTS: dict[str, Any] = {
     "imu_source": None,
     "noise": "allan",
     "init": {"window_s": 1.0, "align_window_s": 2.0},
-    "run": {"start_s": 0.0, "duration_s": None, "max_keyframe_interval_s": 0.5},
+    "run": {"start_s": 0.0, "duration_s": None, "max_keyframe_interval_s": 0.5, "reinitialize": True},
     # At most 4 keyframes/s: the front end's own default (every 10 px of parallax) gives ~7/s
     # on the hallway, which doubles the back end's cost for no measurable accuracy (docs/vio.md).
     "frontend": {"kf_min_interval_s": 0.25},
@@ -110,6 +112,7 @@ class RunConfig:
     start_s: float
     duration_s: float | None
     max_keyframe_interval_s: float
+    reinitialize: bool
     frontend: FrontEndParams
     backend: BackendParams
 
@@ -123,6 +126,7 @@ class RunConfig:
             "start_s": self.start_s,
             "duration_s": self.duration_s,
             "max_keyframe_interval_s": self.max_keyframe_interval_s,
+            "reinit": ReinitPolicy() if self.reinitialize else None,
         }
 
     @property
@@ -195,6 +199,7 @@ def resolve(raw: dict, overrides: list[str] | tuple[str, ...] = (), source: str 
         start_s=float(run.get("start_s") or 0.0),
         duration_s=None if run.get("duration_s") is None else float(run["duration_s"]),
         max_keyframe_interval_s=float(run.get("max_keyframe_interval_s") or 0.5),
+        reinitialize=bool(run.get("reinitialize", True)),
         frontend=_params(FrontEndParams, config["frontend"] or {}, source, "frontend"),
         backend=_params(BackendParams, config["backend"] or {}, source, "backend"),
     )

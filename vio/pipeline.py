@@ -1,17 +1,13 @@
 """One VIO (or dead-reckoning) run over a ``Sequence`` with a chosen IMU source.
 
-``run_vio``: initialization at the first camera frame after ``init_window_s`` of IMU data,
-then every frame through the front end; keyframes (the front end's, or an IMU-only one after
-``max_keyframe_interval_s`` without) go to the back end. Initialization (``RunResult.init``,
-``method``):
-
-- ``"stationary"``: the IMU is still *and* the window's frames show no feature motion
-  (``backend.zupt_flow_px``): gravity and gyro bias from the window's means, velocity zero.
-- ``"visual-inertial"``: moving, and ``vimu.vio.vialign.align`` over the frames of the last
-  ``align_window_s`` before the first keyframe recovered velocity, gravity, scale and biases;
-  the back end starts from them with the alignment's covariances.
-- ``"moving-fallback"``: moving and the alignment failed (or is off): gravity from the mean
-  specific force, zero biases and velocity under a loose prior; the warning says why.
+``run_vio``: initialization (``vimu.vio.initializer.initialize``: still, aligned, or the
+moving fallback) at the first camera frame after ``init_window_s`` of IMU data, then every
+frame through the front end; keyframes (the front end's, or an IMU-only one after
+``max_keyframe_interval_s`` without) go to the back end. When the camera stops constraining
+the back end (``ReinitPolicy``), the visual part is rebuilt from the recent frames
+(``vimu.vio.initializer.reinitialize``), counted in ``RunResult.reinitializations``. The run's
+``VisionHealth`` says how much of it the camera supported; a run that is not ``vio`` warns
+(``VisionHealthWarning``).
 
 ``run_dead_reckoning``: the stationary initialization, then IMU-only integration (no camera).
 
@@ -31,18 +27,23 @@ from tqdm import tqdm
 
 from vimu.core.errors import VimuError
 from vimu.core.sequence import PoseTrajectory, Sequence
-from vimu.vio.backend import BackendParams, InitialPrior, KeyframeState, VioBackend
-from vimu.vio.deadreckon import InitialState, dead_reckon, initial_state
+from vimu.vio.backend import BackendParams, KeyframeState, VioBackend
+from vimu.vio.deadreckon import dead_reckon, initial_state
 from vimu.vio.frontend import FrameObservations, FrontEnd, FrontEndParams
+from vimu.vio.health import HealthThresholds, VisionHealth, VisionHealthWarning
 from vimu.vio.imu_source import ImuSource
-from vimu.vio.vialign import AlignmentFailed, AlignmentParams, align
+from vimu.vio.initializer import Reinitialization, ReinitPolicy, Rig, initialize, reinitialize
+from vimu.vio.vialign import AlignmentParams
+
+DEFAULT_REINIT = ReinitPolicy()
 
 
 @dataclass
 class RunResult:
     """trajectory: body poses in world (what ``trajectory.tum`` holds); trajectory_src: the
     IMU source's poses; timing: per-module wall-clock seconds and the real-time factor;
-    stats: counters from the front and back end; init: the initialization used."""
+    stats: counters from the front and back end; init: the initialization used; vision: how
+    much of the run the camera supported (None for dead reckoning, which has no camera)."""
 
     trajectory: PoseTrajectory
     trajectory_src: PoseTrajectory
@@ -50,6 +51,7 @@ class RunResult:
     stats: dict = field(default_factory=dict)
     init: dict = field(default_factory=dict)
     mode: str = "vio"
+    vision: VisionHealth | None = None
 
 
 def _to_body(traj_src: PoseTrajectory, source: ImuSource) -> PoseTrajectory:
@@ -84,24 +86,6 @@ def _track(fe: FrontEnd, cam, frames: np.ndarray, image_filter, timing: dict) ->
     return [_process(fe, cam, i, image_filter, timing) for i in frames]
 
 
-def _flow(window: list[FrameObservations]) -> float | None:
-    """80th percentile of feature motion across the window's frames, px.
-
-    None when fewer than two frames or ten common tracks (then the IMU alone decides).
-    """
-    if len(window) < 2:
-        return None
-    first, last = window[0], window[-1]
-    common, a, b = np.intersect1d(first.track_ids, last.track_ids, return_indices=True)
-    if common.size < 10:
-        return None
-    return float(np.percentile(np.linalg.norm(last.uv[b] - first.uv[a], axis=1), 80))
-
-
-def _px(flow: float | None) -> str:
-    return "unknown" if flow is None else f"{flow:.1f} px"
-
-
 def _span(
     seq_t: np.ndarray, source: ImuSource, init_window_s: float, start_s: float, duration_s: float | None
 ):
@@ -128,13 +112,16 @@ def run_vio(
     image_filter=None,
     align_window_s: float | None = 2.0,
     alignment_params: AlignmentParams | None = None,
+    reinit: ReinitPolicy | None = DEFAULT_REINIT,
+    health: HealthThresholds | None = None,
 ) -> RunResult:
     """Monocular VIO over ``seq``'s ``camera`` with ``source``.
 
     image_filter: optional ``(index, image) -> image`` applied before the front end (tests use
     it to black out frames). align_window_s: s of frames before the first keyframe the
     visual–inertial alignment of a moving start uses (clipped to the IMU's start; None: no
-    alignment, the moving fallback); alignment_params: its acceptance tests.
+    alignment, the moving fallback); alignment_params: its acceptance tests. reinit: when the
+    visual part is rebuilt (None: never). health: the vision-health thresholds.
     """
     model = seq.require_camera_model(camera)
     cam = seq.cameras[camera]
@@ -145,67 +132,38 @@ def run_vio(
     fe = FrontEnd(model, frontend)
     R_src_cam, p_src_cam = source.camera_in_source(model.R_body_cam, model.p_body_cam)
     be = VioBackend(source.samples, source.noise, fe.K_undistorted.K, R_src_cam, p_src_cam, backend)
+    rig = Rig(fe.K_undistorted.K, R_src_cam, p_src_cam, source.samples, be.noise_used, be.params.gravity)
     t0 = int(cam.t_ns[frames[0]])
     timing = {"image_load": 0.0, "frontend": 0.0, "backend": 0.0, "alignment": 0.0}
-    init = initial_state(source.samples, t0, init_window_s, be.params.gravity)
-    # At constant velocity the IMU is as quiet as at rest: the images of the window decide.
     pre = np.flatnonzero((cam.t_ns >= t0 - int(init_window_s * 1e9)) & (cam.t_ns < t0))
     window = _track(fe, cam, np.r_[pre, frames[0]], image_filter, timing)
-    flow = _flow(window[:-1])
-    if init.stationary and flow is not None and flow > be.params.zupt_flow_px:
-        init = init.moving()
-    state = KeyframeState(t0, init.R_world_src, np.zeros(3), np.zeros(3), init.accel_bias, init.gyro_bias)
-    prior, method, alignment = None, "stationary", {}
-    if not init.stationary:
-        moving = f"{source.name}: the vehicle moves during initialization (image flow {_px(flow)})"
-        if align_window_s is not None and align_window_s > init_window_s:
-            # More frames than the stillness test tracked: track them afresh (a front end only
-            # goes forward in time) and carry on with that front end.
-            fe = FrontEnd(model, frontend)
-            t_start = max(t0 - int(align_window_s * 1e9), int(source.samples.t_ns[0]))
-            earlier = np.flatnonzero((cam.t_ns >= t_start) & (cam.t_ns <= t0))
-            window = _track(fe, cam, earlier, image_filter, timing)
-        tic = time.perf_counter()
-        try:
-            if align_window_s is None:
-                raise AlignmentFailed("it is off (align_window_s=None)")
-            al = align(
-                [w for w in window if w.t_ns >= t0 - int(align_window_s * 1e9)],
-                source.samples,
-                be.noise_used,
-                fe.K_undistorted.K,
-                R_src_cam,
-                p_src_cam,
-                alignment_params,
-                be.params.gravity,
-            )
-        except AlignmentFailed as err:
-            method, alignment = "moving-fallback", {"failed": str(err)}
-            warnings.warn(
-                f"{moving} and the visual-inertial alignment failed: {err}. Velocity starts unknown "
-                "under a loose prior and biases at zero; expect a worse start (docs/vio.md)",
-                stacklevel=2,
-            )
-        else:
-            method, alignment = "visual-inertial", al.as_dict()
-            init = InitialState(
-                al.R_world_src,
-                al.gyro_bias,
-                al.accel_bias,
-                al.gravity_src,
-                False,
-                (int(al.t_window_ns[0]), t0),
-            )
-            state = KeyframeState(t0, al.R_world_src, np.zeros(3), al.v_world, al.accel_bias, al.gyro_bias)
-            prior = InitialPrior(al.rotation_cov, al.velocity_cov, al.bias_sigma)
-            warnings.warn(
-                f"{moving}: initialized by visual-inertial alignment over {al.frames} frames, speed "
-                f"{np.linalg.norm(al.v_world):.2f} ± {al.speed_sigma:.2f} m/s, gravity ± "
-                f"{np.degrees(al.tilt_sigma):.1f}° (docs/vio.md)",
-                stacklevel=2,
-            )
+
+    def track_from(t_start_ns: int) -> list[FrameObservations]:
+        # A front end only goes forward in time: a fresh one, which the run then carries on with.
+        nonlocal fe
+        fe = FrontEnd(model, frontend)
+        earlier = np.flatnonzero((cam.t_ns >= t_start_ns) & (cam.t_ns <= t0))
+        return _track(fe, cam, earlier, image_filter, timing)
+
+    tic = time.perf_counter()
+    init = initialize(
+        t0,
+        window,
+        rig,
+        init_window_s=init_window_s,
+        align_window_s=align_window_s,
+        zupt_flow_px=be.params.zupt_flow_px,
+        track_from=track_from,
+        alignment_params=alignment_params,
+        name=source.name,
+    )
+    if init.method != "stationary":
         timing["alignment"] = time.perf_counter() - tic
-    be.initialize(t0, state, stationary=init.stationary, prior=prior)
+    if init.message:
+        warnings.warn(init.message, stacklevel=2)
+    be.initialize(t0, init.state, stationary=init.stationary, prior=init.prior)
+    reinits: list[Reinitialization] = []
+    resets, last_reinit = 0, t0
     last_kf = t0
     wall = time.perf_counter()
     # The first frame went through the front end with the initialization window: tracks start there.
@@ -214,8 +172,20 @@ def run_vio(
         tac = time.perf_counter()
         t = int(cam.t_ns[i])
         if obs.is_keyframe or (t - last_kf) >= max_keyframe_interval_s * 1e9:
-            be.add_keyframe(t, obs.track_ids, obs.uv)
+            state = be.add_keyframe(t, obs.track_ids, obs.uv)
             last_kf = t
+            reset = be.stats["smoother_resets"] > resets
+            resets = be.stats["smoother_resets"]
+            reason = None
+            # Rebuilding needs something to rebuild from: tracks in the current frame.
+            can = reinit is not None and len(obs.track_ids) >= reinit.min_tracks
+            if can and (reset or (t - last_reinit) >= reinit.cooldown_s * 1e9):
+                reason = reinit.reason(be.imu_only_s, reset, be.stats["landmarks"] > 0, state)
+            if reason is not None:
+                record = reinitialize(reason, state)
+                be.restart(record.state)
+                reinits.append(record)
+                last_reinit = t
         timing["backend"] += time.perf_counter() - tac
     total = time.perf_counter() - wall
     traj_src = _trajectory(be.states, source.frame)
@@ -234,19 +204,25 @@ def run_vio(
         }
     )
     stats = dict(be.stats)
+    stats["reinitializations"] = [r.as_dict() for r in reinits]
     stats["noise_inflation"] = be.params.noise_inflation
     stats["noise_source"] = source.noise.__dict__
     stats["noise_used"] = be.noise_used.__dict__
     stats["final_gyro_bias"] = be.states[-1].gyro_bias.tolist()
     stats["final_accel_bias"] = be.states[-1].accel_bias.tolist()
-    return RunResult(
-        _to_body(traj_src, source),
-        traj_src,
-        timing,
-        stats,
-        {"method": method, **init.as_dict(), "window_image_flow_px": flow, "alignment": alignment},
-        "vio",
+    vision = VisionHealth.from_keyframes(
+        **be.keyframe_records(),
+        reinitializations=len(reinits),
+        smoother_resets=be.stats["smoother_resets"],
+        thresholds=health,
     )
+    if vision.status != "vio":
+        warnings.warn(
+            f"{source.name}: {vision.summary()} — not a visual-inertial track throughout (docs/vio.md)",
+            VisionHealthWarning,
+            stacklevel=2,
+        )
+    return RunResult(_to_body(traj_src, source), traj_src, timing, stats, init.as_dict(), "vio", vision)
 
 
 def run_dead_reckoning(

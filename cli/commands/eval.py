@@ -22,6 +22,23 @@ def _deltas(text: str) -> list[float]:
     return values
 
 
+def _vision(run_dir) -> str:
+    """The run's vision-health line from its run.json (written by `vimu run`)."""
+    import json
+    from pathlib import Path
+
+    from vimu.vio.health import VisionHealth
+
+    path = Path(run_dir) / "run.json"
+    if not path.is_file():
+        return "vision: unknown (no run.json)"
+    info = json.loads(path.read_text())
+    if "vision" not in info:
+        dead = info.get("mode") == "dead_reckoning"
+        return "vision: imu_only (dead reckoning)" if dead else "vision: unknown (older run)"
+    return VisionHealth.from_dict(info["vision"]).summary()
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "eval",
@@ -122,5 +139,7 @@ def run(args: argparse.Namespace) -> int:
     )
     header, rows = comparison_table([e.metrics for e in evaluations], args.delta)
     print(text_table(header, rows))
+    for r in runs:
+        print(f"{r.label}: {_vision(r.directory)}")
     print(f"report: {files.report_html}  (metrics: {files.metrics_json})")
     return 0

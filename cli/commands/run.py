@@ -27,6 +27,11 @@ def register(subparsers) -> None:
         help="override a setting, e.g. --set backend.lag_s=5 --set 'imu_source={single: imu1}'",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 3 when the camera did not constrain the run (vision status degraded or imu_only)",
+    )
     p.set_defaults(run=run)
 
 
@@ -46,4 +51,10 @@ def run(args: argparse.Namespace) -> int:
         f"{result.mode}: {len(result.trajectory)} poses over {t['sequence_s']:.1f} s in {t['total_s']:.1f} s "
         f"(real-time factor {rtf:.2f}); wrote {out}/trajectory.tum"
     )
+    if result.vision is None:
+        print(f"vision: imu_only; no camera {config.camera!r} in the dataset: IMU-only dead reckoning")
+    else:
+        print(result.vision.summary())
+    if args.strict and (result.vision is None or result.vision.status != "vio"):
+        return 3
     return 0
