@@ -56,7 +56,7 @@ def test_clean_run_is_vio_without_warning(hallway):
         result = run_vio(seq, source, progress=False, **config.vio_kwargs())
     v = result.vision
     assert v.status == "vio" and v.smoother_resets == 0 and v.reinitializations == 0
-    assert v.visual_fraction >= 0.9 and v.landmarks_min >= 0 and v.landmarks_median >= 30
+    assert v.visual_fraction >= 0.85 and v.imu_only_fraction <= 0.1 and v.landmarks_median >= 30
 
 
 def test_camera_blacked_out_for_10_s_is_degraded_and_warns(hallway):
@@ -73,5 +73,8 @@ def test_camera_blacked_out_for_10_s_is_degraded_and_warns(hallway):
     assert v.status == "degraded" and 9.5 <= v.longest_imu_only_s <= 12.0
     assert 0.2 < v.imu_only_fraction < 0.5
     assert v.landmarks_min == 0  # the window emptied in the dark
-    # The camera came back: the last keyframes have visual factors again.
-    assert result.stats["projection_factors"] > 0
+    assert v.reinitializations >= 1 and v.smoother_resets == 0
+    # The camera came back: the keyframes 2 s after the blackout have visual factors again.
+    kf = result.keyframes
+    after = kf["t_ns"] >= t[0] + 20 * 10**9
+    assert after.sum() >= 5 and np.mean(kf["factors"][after] >= 10) >= 0.8

@@ -43,7 +43,8 @@ class RunResult:
     """trajectory: body poses in world (what ``trajectory.tum`` holds); trajectory_src: the
     IMU source's poses; timing: per-module wall-clock seconds and the real-time factor;
     stats: counters from the front and back end; init: the initialization used; vision: how
-    much of the run the camera supported (None for dead reckoning, which has no camera)."""
+    much of the run the camera supported (None for dead reckoning, which has no camera);
+    keyframes: the back end's per-keyframe records (``VioBackend.keyframe_records``)."""
 
     trajectory: PoseTrajectory
     trajectory_src: PoseTrajectory
@@ -52,6 +53,7 @@ class RunResult:
     init: dict = field(default_factory=dict)
     mode: str = "vio"
     vision: VisionHealth | None = None
+    keyframes: dict = field(default_factory=dict)
 
 
 def _to_body(traj_src: PoseTrajectory, source: ImuSource) -> PoseTrajectory:
@@ -210,8 +212,9 @@ def run_vio(
     stats["noise_used"] = be.noise_used.__dict__
     stats["final_gyro_bias"] = be.states[-1].gyro_bias.tolist()
     stats["final_accel_bias"] = be.states[-1].accel_bias.tolist()
+    records = be.keyframe_records()
     vision = VisionHealth.from_keyframes(
-        **be.keyframe_records(),
+        **records,
         reinitializations=len(reinits),
         smoother_resets=be.stats["smoother_resets"],
         thresholds=health,
@@ -222,7 +225,8 @@ def run_vio(
             VisionHealthWarning,
             stacklevel=2,
         )
-    return RunResult(_to_body(traj_src, source), traj_src, timing, stats, init.as_dict(), "vio", vision)
+    body = _to_body(traj_src, source)
+    return RunResult(body, traj_src, timing, stats, init.as_dict(), "vio", vision, records)
 
 
 def run_dead_reckoning(
