@@ -14,10 +14,6 @@ created again: the run stays IMU-only. Three things here keep it from locking up
 - ``pnp``: the new keyframe's camera pose from live landmarks (OpenCV's P3P in RANSAC, then
   iterative refinement of the inliers), used instead of the IMU prediction when that
   prediction disagrees with the landmarks (VINS-Mono's PnP of a new frame against the map).
-- ``translation_direction``: two-view geometry with the gyro's rotation as a prior: with the
-  relative rotation known, the epipolar constraint is linear in the translation direction
-  (two points determine it), solved in RANSAC; VINS-Mono's relative pose for bootstrapping,
-  with the rotation the gyro gives instead of the five-point solver's.
 
 Poses are GTSAM ``Pose3`` ``T_world_cam``; uv are undistorted pinhole pixels; K (3, 3) px.
 """
@@ -159,51 +155,3 @@ def pnp(
     if inliers.sum() < min_inliers:
         return None
     return PnpResult(pose, inliers, float(np.median(err[inliers])))
-
-
-def translation_direction(
-    f0: np.ndarray,
-    f1: np.ndarray,
-    R_10: np.ndarray,
-    threshold_rad: float,
-    iterations: int = 100,
-    seed: int = 0,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Unit translation ``t`` of camera 1's centre seen from camera 0 (camera-0 frame), given the
-    rotation ``R_10`` (camera 0 → camera 1 coordinates) and unit bearings f0, f1 (n, 3) of the
-    same points. Epipolar constraint ``f1ᵀ [t₁]× R_10 f0 = 0`` with ``t₁ = −R_10 t``: each
-    point gives ``t₁ ⟂ (R_10 f0) × f1``; two points fix it. Returns (t, inliers (n,) bool) or
-    None (fewer than 8 points, or no consensus)."""
-    n = len(f0)
-    if n < 8:
-        return None
-    a = np.cross(f0 @ R_10.T, f1)
-    norm = np.linalg.norm(a, axis=1)
-    valid = norm > 1e-9
-    rng = np.random.default_rng(seed)
-    best, best_in = None, np.zeros(n, bool)
-    for _ in range(iterations):
-        i, j = rng.choice(n, 2, replace=False)
-        t1 = np.cross(a[i], a[j])
-        if np.linalg.norm(t1) < 1e-12:
-            continue
-        t1 /= np.linalg.norm(t1)
-        # |sin| of the angle between the epipolar plane and the ray: ~ the angular residual.
-        inl = valid & (np.abs(a @ t1) / np.maximum(norm, 1e-12) <= threshold_rad * np.linalg.norm(f0, axis=1))
-        if inl.sum() > best_in.sum():
-            best, best_in = t1, inl
-    if best is None or best_in.sum() < 8:
-        return None
-    # Refine: the smallest right singular vector of the inliers' constraints.
-    t1 = np.linalg.svd(a[best_in] / norm[best_in, None])[2][-1]
-    # Sign: points in front of both cameras (depth along f0 positive for most inliers).
-    t = -R_10.T @ t1
-    b0, b1 = f0[best_in], f1[best_in] @ R_10  # bearings in camera-0 coordinates
-    # Solve d0 f0 − d1 b1 = t for each point (least squares, 2 unknowns).
-    dots = np.einsum("ij,ij->i", b0, b1)
-    rhs0, rhs1 = b0 @ t, b1 @ t
-    den = 1.0 - dots**2 + 1e-12
-    d0 = (rhs0 - dots * rhs1) / den
-    if np.median(d0) < 0:
-        t = -t
-    return t, best_in
