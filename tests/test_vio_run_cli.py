@@ -63,7 +63,7 @@ def test_bad_config_is_one_line_and_exit_2(tmp_path, capsys):
 
 
 @pytest.mark.shared_data
-def test_vio_on_real_stationary_euroc_frames_stays_put(euroc_dir, tmp_path):
+def test_vio_on_real_stationary_euroc_frames_stays_put(euroc_dir, tmp_path, capsys):
     """Real images and IMU, platform standing (it moves ~2 mm): the estimate must not drift."""
     config = tmp_path / "euroc.yaml"
     config.write_text(
@@ -81,6 +81,10 @@ def test_vio_on_real_stationary_euroc_frames_stays_put(euroc_dir, tmp_path):
     info = json.loads((out / "run.json").read_text())
     assert info["mode"] == "vio" and info["stats"]["smoother_resets"] == 0
     assert info["vision"]["status"] == "vio" and info["vision"]["imu_only_fraction"] <= 0.2
+    # `vimu eval` shows the health beside ATE/RPE (here against the run itself as the truth).
+    capsys.readouterr()
+    assert main(["eval", "--gt", str(out / "trajectory.tum"), str(out), "--out", str(tmp_path / "rep")]) == 0
+    assert "imu0: vision: vio; " in capsys.readouterr().out
     assert info["stats"]["zero_velocity_keyframes"] >= 3
     traj = read_tum(out / "trajectory_src.tum")
     assert np.linalg.norm(traj.p_world_body - traj.p_world_body[0], axis=1).max() < 0.02
