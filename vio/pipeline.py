@@ -147,7 +147,7 @@ def run_vio(
         earlier = np.flatnonzero((cam.t_ns >= t_start_ns) & (cam.t_ns <= t0))
         return _track(fe, cam, earlier, image_filter, timing)
 
-    tic = time.perf_counter()
+    tic, tracked = time.perf_counter(), timing["frontend"] + timing["image_load"]
     init = initialize(
         t0,
         window,
@@ -159,8 +159,9 @@ def run_vio(
         alignment_params=alignment_params,
         name=source.name,
     )
-    if init.method != "stationary":
-        timing["alignment"] = time.perf_counter() - tic
+    if init.method != "stationary":  # the alignment's own seconds, without its re-tracking
+        retracked = timing["frontend"] + timing["image_load"] - tracked
+        timing["alignment"] = time.perf_counter() - tic - retracked
     if init.message:
         warnings.warn(init.message, stacklevel=2)
     be.initialize(t0, init.state, stationary=init.stationary, prior=init.prior)
