@@ -16,6 +16,7 @@ from vimu.datasets.synth.sequence import SynthConfig, synthesize
 from vimu.eval.metrics import evaluate
 from vimu.eval.trajectory import to_evo
 from vimu.vio.frontend import FrontEnd
+from vimu.vio.health import VisionHealthWarning
 from vimu.vio.imu_source import VirtualImu
 from vimu.vio.pipeline import run_vio
 from vimu.vio.preintegration import noise_used
@@ -113,10 +114,15 @@ def test_frozen_camera_falls_back_with_the_reason(hallway):
     def freeze(i: int, image: np.ndarray) -> np.ndarray:
         return frozen if i <= i0 else image
 
-    with pytest.warns(UserWarning, match="alignment failed: too little parallax"):
+    with (
+        pytest.warns(UserWarning, match="alignment failed: too little parallax"),
+        pytest.warns(VisionHealthWarning, match="imu_only"),
+    ):
         result = run_vio(
             syn.sequence, source, start_s=START_S, duration_s=1.0, progress=False, image_filter=freeze
         )
+    # A frozen image never parallaxes: the run says it is IMU-only, not VIO.
+    assert result.vision.status == "imu_only"
     assert result.init["method"] == "moving-fallback"
     assert "too little parallax" in result.init["alignment"]["failed"]
     np.testing.assert_array_equal(result.init["gyro_bias"], 0.0)
