@@ -3,8 +3,8 @@
 A run folder holds ``trajectory.tum`` (body poses in the VIO world frame, since ground truth
 is of the body), ``trajectory_src.tum`` (the IMU source's own frame), ``timing.json``
 (per-module seconds, real-time factor), ``run.json`` (label, IMU source, noise model, back-end
-counters, initialization) and ``config.resolved.yaml`` (the configuration after defaults and
-overrides: ``vimu run`` on it repeats the run).
+counters, initialization, ``vision`` health) and ``config.resolved.yaml`` (the configuration after
+defaults and overrides: ``vimu run`` on it repeats the run).
 
 A run's label is, in order: the configuration's ``name``; its IMU source's label
 (:func:`vimu.vio.imu_source.source_label`: ``imu3``, ``virtual(imu1+imu2)``); the folder name.
@@ -89,6 +89,7 @@ def run_record(config: RunConfig, source: ImuSource, result: RunResult) -> dict:
         "imu_source": source.summary(),
         "initialization": result.init,
         "stats": result.stats,
+        **({"vision": result.vision.to_dict()} if result.vision is not None else {}),
     }
 
 
@@ -167,6 +168,17 @@ def run_label(run_dir: str | PathLike) -> str:
     """The label of a run folder (see the module docstring)."""
     run_dir = Path(run_dir)
     return label(_mapping(run_dir / CONFIG_FILE)) or run_dir.resolve().name
+
+
+def vision_summary(run: RunFolder) -> str:
+    """The run's one-line vision health, from its ``run.json``."""
+    from vimu.vio.health import VisionHealth
+
+    if "vision" in run.run:
+        return VisionHealth.from_dict(run.run["vision"]).summary()
+    if run.run.get("mode") == "dead_reckoning":
+        return "vision: imu_only (dead reckoning)"
+    return "vision: unknown (run.json has no vision block)"
 
 
 def read_run(run: str | PathLike) -> RunFolder:

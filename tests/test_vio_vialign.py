@@ -13,9 +13,10 @@ import pytest
 
 from vimu.eval.metrics import evaluate
 from vimu.eval.trajectory import to_evo
-from vimu.vio.backend import BackendParams, noise_used
 from vimu.vio.frontend import FrontEnd
+from vimu.vio.health import VisionHealthWarning
 from vimu.vio.pipeline import run_vio
+from vimu.vio.preintegration import noise_used
 from vimu.vio.vialign import AlignmentFailed, align
 
 START_S = 3.5  # accelerating: 1.5 s into the 2 s ramp
@@ -48,7 +49,7 @@ def test_alignment_recovers_gravity_speed_and_scale_while_accelerating(hallway_2
     fe = FrontEnd(model)
     frames = [fe.process(int(cam.t_ns[i]), cam.image(int(i))) for i in window]
     R_src_cam, p_src_cam = source.camera_in_source(model.R_body_cam, model.p_body_cam)
-    noise = noise_used(source.noise, BackendParams())
+    noise = noise_used(source.noise)
     al = align(frames, source.samples, noise, fe.K_undistorted.K, R_src_cam, p_src_cam)
 
     p_true, v_true, up_true = _truth(syn, source, al.t_window_ns)
@@ -102,10 +103,15 @@ def test_frozen_camera_falls_back_with_the_reason(hallway_20s):
     def freeze(i: int, image: np.ndarray) -> np.ndarray:
         return frozen if i <= i0 else image
 
-    with pytest.warns(UserWarning, match="alignment failed: too little parallax"):
+    with (
+        pytest.warns(UserWarning, match="alignment failed: too little parallax"),
+        pytest.warns(VisionHealthWarning, match="imu_only"),
+    ):
         result = run_vio(
             syn.sequence, source, start_s=START_S, duration_s=1.0, progress=False, image_filter=freeze
         )
+    # A frozen image never parallaxes: the run says it is IMU-only, not VIO.
+    assert result.vision.status == "imu_only"
     assert result.init["method"] == "moving-fallback"
     assert "too little parallax" in result.init["alignment"]["failed"]
     np.testing.assert_array_equal(result.init["gyro_bias"], 0.0)

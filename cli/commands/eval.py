@@ -65,6 +65,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vimu.eval import evaluate_runs
+    from vimu.runs import read_run, vision_summary
 
     result = evaluate_runs(
         args.gt,
@@ -76,5 +77,8 @@ def run(args: argparse.Namespace) -> int:
         deltas_m=args.delta,
     )
     print(result.table)
+    for run_dir in args.run_dirs:
+        run = read_run(run_dir)
+        print(f"{run.label}: {vision_summary(run)}")
     print(f"report: {result.files.report_html}  (metrics: {result.files.metrics_json})")
     return 0
