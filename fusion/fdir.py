@@ -1,0 +1,782 @@
+"""Fault detection, isolation and recovery (FDIR) for an IMU array, from the fusion's own residuals.
+
+Parity space. On a rigid body the stacked gyros read ``ω_m = N ω + e`` and the accelerometers,
+after the centripetal term of the fused rate is removed, ``a_m − S(ω) = N a + Y_o α_o + e``
+(``Y_o``: the angular-acceleration directions the fusion keeps, see :mod:`vimu.fusion.array`).
+The range of the fusion's hat matrices (``FusionMaps.gyro_hat``/``accel_hat``) is what the model
+explains; whitened by the per-channel noise σ (``W = diag(1/σ)``), its orthogonal complement has an
+orthonormal basis ``V`` and the parity vector ``p = Vᵀ W m`` is N(0, I) when every IMU is healthy,
+whatever the motion: gyro ``3N − 3`` degrees of freedom, accelerometer ``3N − 3 − rank(Y)``.
+A bias ``b`` on channel j of IMU i moves it by ``b·s_ij``, ``s_ij = Vᵀ W e_ij`` (its signature).
+
+Detection. Slow biases differ per IMU and would sit in ``p`` forever, so a trailing baseline (the
+mean of ``p`` over ``baseline_s`` ending where the window starts) is removed; the statistic is
+``T_k = Σ_{j in window k} |p_j − b_k|² / (1 + 1/c_k)`` (c_k baseline epochs), χ² with window×dof
+degrees of freedom when the IMUs are healthy. Its threshold sets the rate of upcrossings of the
+sliding-window statistic to the target false-alarm rate per hour (exact for white parity, see
+:func:`threshold_for_far`); an alarm latches after ``k`` of ``n`` consecutive epochs above it.
+
+Isolation. The generalized likelihood ratio of "a constant bias on IMU i" over the window is
+``g_i = |P_i z|² / L`` with ``z`` the window's summed parity and ``P_i`` the projector onto IMU
+i's signature columns; the largest wins, and is confirmed by leave-one-out re-fusion: without it,
+the remaining IMUs' statistic must fall below its own threshold. If another IMU's removal clears
+and the winner's does not, that one is isolated (noted). After isolation the IMU's sensor leaves
+the fusion from the detection epoch on (:func:`refuse`), and monitoring goes on without it.
+Clearing (optional): the full array's statistic, against the baseline frozen at the fault,
+stays below the threshold for ``clear_s``.
+
+Vectorized over epochs (cumulative sums) and chunked: a loop runs per event, never per epoch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy import integrate, optimize, stats
+
+from vimu.core.errors import VimuError
+from vimu.core.types import ImuCalibration, ImuSamples
+from vimu.fusion.array import ImuArray, quadratic_rates
+from vimu.fusion.correction import correct
+from vimu.fusion.timealign import cleaned, resample, shift_clock
+
+SENSORS = ("gyro", "accel")
+CHUNK_EPOCHS = 1 << 17  # statistics are computed this many epochs at a time (plus the history they need)
+
+
+@dataclass(frozen=True)
+class FdirConfig:
+    """Detector settings.
+
+    far_per_hour: target false alarms per hour (upcrossings of the threshold, fault-free).
+    window_s: the statistic's sliding window. baseline_s: trailing parity mean removed (slow biases);
+    min_baseline_s: no decision before this much baseline exists.
+    persistence: (k, n), latch when k of the last n epochs exceed the threshold.
+    clear_s: clear a fault once the full array stays consistent this long (None: faults stay latched).
+    noise_inflation: factor on the whitening σ (a robust margin for unmodelled, correlated errors).
+    pd: detection probability the minimum detectable bias is quoted at.
+    """
+
+    far_per_hour: float = 1.0
+    window_s: float = 0.2
+    baseline_s: float = 10.0
+    min_baseline_s: float = 1.0
+    persistence: tuple[int, int] = (3, 5)
+    clear_s: float | None = None
+    noise_inflation: float = 1.0
+    pd: float = 0.99
+
+    def __post_init__(self) -> None:
+        k, n = self.persistence
+        checks = (
+            (self.far_per_hour > 0, "far_per_hour", "must be > 0"),
+            (self.window_s > 0, "window_s", "must be > 0"),
+            (self.baseline_s >= self.min_baseline_s > 0, "baseline_s", "must be >= min_baseline_s > 0"),
+            (1 <= k <= n, "persistence", "needs 1 <= k <= n"),
+            (self.clear_s is None or self.clear_s > 0, "clear_s", "must be > 0"),
+            (self.noise_inflation > 0, "noise_inflation", "must be > 0"),
+            (0 < self.pd < 1, "pd", "must be in (0, 1)"),
+        )
+        for ok, name, what in checks:
+            if not ok:
+                raise VimuError(what, source="fdir", field=name)
+
+
+@dataclass(frozen=True)
+class ParityModel:
+    """Parity space of one sensor type over one set of IMUs.
+
+    names: (N,) members; sigma: (3N,) per-channel per-sample σ used for whitening (rad/s or m/s²);
+    B: (d, 3N) the parity map ``Vᵀ W`` (p = B m is unitless, N(0, I) when healthy);
+    signatures: (N, d, 3) B's columns of each IMU (parity per unit bias on its x, y, z);
+    proj: (N, d, d) projectors onto each IMU's signature span (the GLR's hypotheses).
+    """
+
+    sensor: str
+    names: tuple[str, ...]
+    sigma: np.ndarray
+    B: np.ndarray
+    signatures: np.ndarray
+    proj: np.ndarray
+
+    @property
+    def dof(self) -> int:
+        return int(self.B.shape[0])
+
+    def parity_sigma(self) -> np.ndarray:
+        """(N, 3) the bias on each IMU and axis that moves the parity by one σ per sample."""
+        return 1.0 / np.maximum(np.linalg.norm(self.signatures, axis=1), 1e-300)
+
+    def isolability(self) -> np.ndarray:
+        """(N, 3) 1 − the largest share of a bias signature another IMU's columns explain.
+
+        0: a bias on that IMU and axis looks exactly like a fault of another IMU (not isolable);
+        1: orthogonal to every other IMU's columns.
+        """
+        s = self.signatures  # (N, d, 3)
+        norm2 = np.maximum(np.sum(s**2, axis=1), 1e-300)  # (N, 3)
+        # share[k, i, j] = |P_k s_ij|² / |s_ij|²
+        share = np.sum(np.einsum("kde,ieb->kidb", self.proj, s) ** 2, axis=2) / norm2[None]
+        share[np.arange(len(s)), np.arange(len(s))] = 0.0
+        return np.clip(1.0 - share.max(axis=0), 0.0, 1.0)
+
+
+def parity_model(array: ImuArray, sensor: str, sigma: np.ndarray) -> ParityModel:
+    """The whitened parity space of ``array``'s fusion for ``sensor`` (``"gyro"``/``"accel"``).
+
+    sigma: (N, 3) or (N,) per-IMU per-sample noise σ (rad/s or m/s²), > 0.
+    """
+    if sensor not in SENSORS:
+        raise VimuError(f"unknown sensor {sensor!r}", source="fdir", field="sensor")
+    n = len(array)
+    s = np.broadcast_to(np.asarray(sigma, dtype=float).reshape(n, -1), (n, 3)).reshape(-1)
+    if not np.all(np.isfinite(s)) or np.any(s <= 0):
+        raise VimuError("noise sigmas must be positive and finite", source="fdir", field="sigma")
+    maps = array.maps()
+    hat = maps.gyro_hat if sensor == "gyro" else maps.accel_hat
+    U, sv, _ = np.linalg.svd(hat)
+    explained = U[:, : int(np.sum(sv > 1e-9 * sv[0]))]  # range of the fusion's projector
+    Uw, _, _ = np.linalg.svd(explained / s[:, None], full_matrices=True)
+    V = Uw[:, explained.shape[1] :]  # (3N, d), orthonormal, ⟂ the whitened model
+    if V.shape[1] == 0:
+        raise VimuError(f"{n} IMUs leave no {sensor} redundancy to test", source="fdir", field="imus")
+    B = V.T / s[None, :]
+    sig = B.reshape(B.shape[0], n, 3).transpose(1, 0, 2)  # (N, d, 3)
+    proj = np.stack([_projector(si) for si in sig])
+    return ParityModel(sensor, tuple(array.names), s, B, sig, proj)
+
+
+def _projector(cols: np.ndarray) -> np.ndarray:
+    U, sv, _ = np.linalg.svd(cols, full_matrices=False)
+    U = U[:, sv > 1e-9 * max(sv[0], 1e-300)]
+    return U @ U.T
+
+
+# ---------------------------------------------------------------- thresholds
+
+
+def _upcrossing_probability(h: float, window: int, dof: int) -> float:
+    """P(T_{k−1} ≤ h < T_k) for the moving sum T of ``window`` iid χ²(dof) terms."""
+    rest = stats.chi2((window - 1) * dof) if window > 1 else None
+    one = stats.chi2(dof)
+    if rest is None:
+        return float(one.cdf(h) * one.sf(h))
+
+    def f(s):
+        u = h - s
+        return rest.pdf(s) * one.cdf(u) * one.sf(u)
+
+    lo = max(0.0, rest.ppf(1e-12))
+    val, _ = integrate.quad(f, lo, h, limit=200, points=[max(lo, h - one.ppf(0.5))])
+    return float(val)
+
+
+def threshold_for_far(far_per_hour: float, rate_hz: float, window: int, dof: int) -> float:
+    """χ² threshold whose fault-free upcrossing rate is ``far_per_hour`` for white parity."""
+    target = far_per_hour / (3600.0 * rate_hz)
+    full = stats.chi2(window * dof)
+    lo, hi = full.ppf(0.5), full.isf(1e-15)
+
+    def g(h):
+        return np.log(max(_upcrossing_probability(h, window, dof), 1e-300)) - np.log(target)
+
+    if g(lo) < 0:
+        return float(lo)
+    return float(optimize.brentq(g, lo, hi, xtol=1e-6 * window * dof))
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Threshold per number of valid epochs in the window (same tail probability as a full one)."""
+
+    window: int
+    dof: int
+    full: float
+    tail: float
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def make(cls, far_per_hour: float, rate_hz: float, window: int, dof: int) -> Thresholds:
+        h = threshold_for_far(far_per_hour, rate_hz, window, dof)
+        return cls(window, dof, h, float(stats.chi2(window * dof).sf(h)))
+
+    def at(self, count: np.ndarray) -> np.ndarray:
+        """(n,) thresholds for windows holding ``count`` valid epochs (NaN where none)."""
+        out = np.full(count.shape, np.nan)
+        for c in np.unique(count):
+            if c <= 0:
+                continue
+            if c not in self._cache:
+                self._cache[c] = self.full if c == self.window else float(stats.chi2(c * self.dof).isf(self.tail))
+            out[count == c] = self._cache[c]
+        return out
+
+
+def minimum_detectable_bias(model: ParityModel, thresholds: Thresholds, pd: float = 0.99) -> np.ndarray:
+    """(N, 3) the constant bias per IMU and axis detected with probability ``pd`` by one full window."""
+    D = thresholds.window * thresholds.dof
+
+    def miss(lam):
+        return stats.ncx2(D, lam).sf(thresholds.full) - pd
+
+    lam = optimize.brentq(miss, 1e-6, 100.0 * D + 1e4)
+    return np.sqrt(lam / thresholds.window) * model.parity_sigma()
+
+
+# ---------------------------------------------------------------- statistics
+
+
+@dataclass
+class Stacks:
+    """Corrected member IMUs on one clock.
+
+    t_ns: (m,) int64; gyro, accel: (m, N, 3) rad/s and m/s² in each IMU's frame (NaN where invalid);
+    valid: (m, N); var_factor: (N,) mean interpolation variance factor of each IMU (1 on its own stamps).
+    """
+
+    t_ns: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    valid: np.ndarray
+    var_factor: np.ndarray
+
+    @property
+    def rate_hz(self) -> float:
+        return float(1e9 / np.median(np.diff(self.t_ns)))
+
+
+def aligned_stacks(
+    streams: dict[str, ImuSamples],
+    calibs: dict[str, ImuCalibration],
+    names: Sequence[str],
+    clock_ns: np.ndarray,
+    max_gap_ns: Sequence[float],
+    biases: Sequence[tuple[np.ndarray, np.ndarray] | None] | None = None,
+) -> Stacks:
+    """The member IMUs corrected (Kalibr model), shifted to the body clock and resampled at ``clock_ns``,
+    as :func:`vimu.fusion.virtual.virtual_imu` prepares them (``biases``: static biases it removed)."""
+    m, n = clock_ns.shape[0], len(names)
+    G, A = np.empty((m, n, 3)), np.empty((m, n, 3))
+    valid = np.empty((m, n), dtype=bool)
+    var = np.empty(n)
+    for i, name in enumerate(names):
+        s = streams[name] if streams[name].cleaning is not None else cleaned(streams[name])
+        s = shift_clock(correct(s, calibs[name]), calibs[name].time_offset_s)
+        r = resample(s, clock_ns, int(max_gap_ns[i]))
+        G[:, i], A[:, i], valid[:, i] = r.gyro, r.accel, r.valid
+        if biases is not None and biases[i] is not None:
+            G[:, i] -= biases[i][0]
+            A[:, i] -= biases[i][1]
+        var[i] = float(np.nanmean(r.weight_var)) if r.valid.any() else 1.0
+    return Stacks(np.asarray(clock_ns, dtype=np.int64), G, A, valid, var)
+
+
+def _subset(array: ImuArray, mask: np.ndarray) -> ImuArray:
+    """``array.subset(mask)``, kept so that its maps are computed once per member set."""
+    key = ("fdir-subset", np.asarray(mask, dtype=bool).tobytes())
+    if key not in array._cache:
+        array._cache[key] = array.subset(np.asarray(mask, dtype=bool))
+    return array._cache[key]
+
+
+def _fused_rate(array: ImuArray, gyro: np.ndarray, valid: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """(m, 3) rad/s least-squares rate from the valid ``members`` (NaN where fewer than 2).
+
+    gyro: (m, N, 3); valid: (m, N); members: (N,) bool."""
+    ok = valid & members[None, :]
+    out = np.full((gyro.shape[0], 3), np.nan)
+    codes = ok.astype(np.int64) @ (1 << np.arange(ok.shape[1]))
+    for code in np.unique(codes):
+        mask = (int(code) >> np.arange(ok.shape[1])) & 1 == 1
+        if mask.sum() < 2:
+            continue
+        rows = codes == code
+        G = _subset(array, mask).maps().gyro
+        out[rows] = gyro[rows][:, mask].reshape(int(rows.sum()), -1) @ G.T
+    return out
+
+
+def _parity(model: ParityModel, array: ImuArray, members: np.ndarray, stacks: Stacks, lo: int, hi: int,
+            gyro_members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(parity (k, d) with zeros where not every member is valid, valid (k,)) for epochs [lo, hi)."""
+    g = stacks.gyro[lo:hi][:, members]
+    ok = stacks.valid[lo:hi][:, members].all(axis=1)
+    if model.sensor == "gyro":
+        m = g.reshape(hi - lo, -1)
+    else:
+        omega = _fused_rate(array, stacks.gyro[lo:hi], stacks.valid[lo:hi], gyro_members)
+        ok &= np.isfinite(omega).all(axis=1)
+        sub = _subset(array, members)
+        m = stacks.accel[lo:hi][:, members].reshape(hi - lo, -1) - quadratic_rates(np.nan_to_num(omega)) @ sub.Q.T
+    p = np.where(ok[:, None], (model.B @ np.nan_to_num(m).T).T, 0.0)
+    return p, ok
+
+
+def _windowed(x: np.ndarray, n: int) -> np.ndarray:
+    """Trailing sums over n epochs (inclusive), shape like x; shorter at the start."""
+    c = np.cumsum(x, axis=0)
+    out = c.copy()
+    out[n:] -= c[:-n]
+    return out
+
+
+@dataclass
+class Statistic:
+    """Per epoch: T (k,), threshold h (k,) (NaN: no decision), the window's summed, baseline-removed
+    parity z (k, d), its valid epoch count (k,) and the baseline (k, d) removed."""
+
+    T: np.ndarray
+    h: np.ndarray
+    z: np.ndarray
+    count: np.ndarray
+    baseline: np.ndarray
+
+
+def statistic(
+    model: ParityModel,
+    thresholds: Thresholds,
+    parity: np.ndarray,
+    ok: np.ndarray,
+    baseline_n: int,
+    min_baseline_n: int,
+    frozen: np.ndarray | None = None,
+) -> Statistic:
+    """The windowed, baseline-removed χ² statistic of parity vectors (k, d) (valid mask ``ok``)."""
+    L = thresholds.window
+    k = parity.shape[0]
+    okf = ok.astype(float)
+    S1 = _windowed(parity, L)
+    S2 = _windowed(np.sum(parity**2, axis=1), L)
+    cnt = _windowed(okf, L)
+    if frozen is None:
+        # Baseline: mean over the baseline_n epochs that end where the window starts.
+        P1, C1 = np.cumsum(parity, axis=0), np.cumsum(okf)
+        end = np.arange(k) - L  # last baseline index (inclusive)
+        start = end - baseline_n
+        e = np.clip(end, -1, k - 1)
+        s = np.clip(start, -1, k - 1)
+        pick = lambda c, i: np.where((i >= 0)[:, None] if c.ndim == 2 else i >= 0, c[np.maximum(i, 0)], 0)  # noqa: E731
+        bsum = pick(P1, e) - pick(P1, s)
+        bcnt = pick(C1, e) - pick(C1, s)
+        b = bsum / np.maximum(bcnt, 1)[:, None]
+    else:
+        b = np.broadcast_to(frozen, parity.shape)
+        bcnt = np.full(k, float(baseline_n))
+    T = S2 - 2 * np.sum(b * S1, axis=1) + cnt * np.sum(b * b, axis=1)
+    T = T / (1.0 + 1.0 / np.maximum(bcnt, 1))
+    h = thresholds.at(cnt.astype(int))
+    h[bcnt < min_baseline_n] = np.nan
+    return Statistic(T, h, S1 - cnt[:, None] * b, cnt, b)
+
+
+def _latch(T: np.ndarray, h: np.ndarray, k: int, n: int) -> int | None:
+    """First index where k of the last n epochs exceeded their threshold."""
+    above = (T > h).astype(np.int64)  # NaN thresholds compare False
+    hits = np.flatnonzero(_windowed(above, n) >= k)
+    return int(hits[0]) if hits.size else None
+
+
+def _cleared(T: np.ndarray, h: np.ndarray, n: int) -> int | None:
+    """First index ending n consecutive epochs below threshold."""
+    below = (T <= h).astype(np.int64)
+    hits = np.flatnonzero(_windowed(below, n) >= n)
+    return int(hits[0]) if hits.size else None
+
+
+# ---------------------------------------------------------------- the detector
+
+
+@dataclass
+class FdirEvent:
+    """One latched fault or clearing. t_ns on the fused clock; statistic and threshold unitless (χ²)."""
+
+    t_ns: int
+    imu: str | None
+    sensor: str
+    kind: str  # "fault" | "cleared"
+    statistic: float
+    threshold: float
+    isolation: str = "glr"  # "glr" (confirmed), "leave-one-out", "unconfirmed", "not isolable"
+    glr_scores: dict[str, float] = field(default_factory=dict)
+    loo_ratio: dict[str, float] = field(default_factory=dict)  # leave-one-out T / threshold
+    epoch: int = -1
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class SensorTrace:
+    """The statistic actually monitored for one sensor, per epoch (NaN before any decision)."""
+
+    T: np.ndarray
+    h: np.ndarray
+
+
+@dataclass
+class FdirResult:
+    """events in time order; traces per sensor; gyro_members/accel_members: (m, N) bool, which IMU each
+    sensor fuses at each epoch after FDIR; sigma per sensor (N, 3) used; dof and window per sensor."""
+
+    events: list[FdirEvent]
+    traces: dict[str, SensorTrace]
+    members: dict[str, np.ndarray]
+    sigma: dict[str, np.ndarray]
+    window: int
+    thresholds: dict[str, float]
+    dof: dict[str, int]
+    rate_hz: float
+
+
+class _Monitor:
+    """Parity models, thresholds and LOO models for one sensor over one member set (cached)."""
+
+    def __init__(self, array: ImuArray, sigma: dict, config: FdirConfig, rate: float, window: int):
+        self.array, self.sigma, self.config, self.rate, self.window = array, sigma, config, rate, window
+        self._models: dict = {}
+
+    def model(self, sensor: str, members: np.ndarray) -> tuple[ParityModel, Thresholds] | None:
+        key = (sensor, members.tobytes())
+        if key not in self._models:
+            if members.sum() < 2:
+                self._models[key] = None
+            else:
+                sub = _subset(self.array, members)
+                try:
+                    model = parity_model(sub, sensor, self.sigma[sensor][members])
+                except VimuError:
+                    self._models[key] = None
+                else:
+                    th = Thresholds.make(self.config.far_per_hour, self.rate, self.window, model.dof)
+                    self._models[key] = (model, th)
+        return self._models[key]
+
+
+def run_fdir(
+    array: ImuArray,
+    stacks: Stacks,
+    sigma_gyro: np.ndarray,
+    sigma_accel: np.ndarray,
+    config: FdirConfig | None = None,
+    *,
+    sensors: Sequence[str] = SENSORS,
+) -> FdirResult:
+    """Detect, isolate and (optionally) clear faults over a whole record.
+
+    sigma_gyro, sigma_accel: (N, 3) per-IMU per-sample noise σ at the IMUs' native rates (rad/s, m/s²);
+    the interpolation factor of the common clock and ``config.noise_inflation`` are applied here.
+    """
+    config = config or FdirConfig()
+    rate = stacks.rate_hz
+    m, n_imu = stacks.valid.shape
+    L = max(1, int(round(config.window_s * rate)))
+    Bn = max(1, int(round(config.baseline_s * rate)))
+    Bmin = max(1, int(round(config.min_baseline_s * rate)))
+    kk, nn = config.persistence
+    scale = np.sqrt(stacks.var_factor)[:, None] * config.noise_inflation
+    sigma = {"gyro": np.asarray(sigma_gyro, float) * scale, "accel": np.asarray(sigma_accel, float) * scale}
+    mon = _Monitor(array, sigma, config, rate, L)
+    history = L + Bn
+
+    members = {s: np.ones(n_imu, dtype=bool) for s in SENSORS}
+    member_track = {s: np.ones((m, n_imu), dtype=bool) for s in SENSORS}
+    traces = {s: SensorTrace(np.full(m, np.nan), np.full(m, np.nan)) for s in sensors}
+    done = {s: False for s in sensors}
+    # Faults that may clear: (sensor, imu index, latch epoch, member mask at the latch, frozen baseline).
+    pending: list[tuple[str, int, int, np.ndarray, np.ndarray]] = []
+    events: list[FdirEvent] = []
+    pos = 0
+    while pos < m:
+        hi = min(m, pos + CHUNK_EPOCHS)
+        best: tuple | None = None  # (epoch, what, payload)
+        for sensor in sensors:
+            if done[sensor]:
+                continue
+            got = mon.model(sensor, members[sensor])
+            if got is None:
+                continue
+            model, th = got
+            lo = max(0, pos - history)
+            p, ok = _parity(model, array, members[sensor], stacks, lo, hi, members["gyro"])
+            st = statistic(model, th, p, ok, Bn, Bmin)
+            off = pos - lo
+            traces[sensor].T[pos:hi] = st.T[off:]
+            traces[sensor].h[pos:hi] = st.h[off:]
+            j = _latch(st.T[off:], st.h[off:], kk, nn)
+            if j is not None and (best is None or pos + j < best[0]):
+                best = (pos + j, "fault", (sensor, model, th, st, off + j, lo))
+        for idx, (sensor, imu, k0, mask, frozen) in enumerate(pending):
+            got = mon.model(sensor, mask)
+            if got is None:
+                continue
+            model, th = got
+            lo = max(pos, k0 + 1)
+            if lo >= hi:
+                continue
+            p, ok = _parity(model, array, mask, stacks, lo, hi, members["gyro"])
+            st = statistic(model, th, p, ok, Bn, 0, frozen=frozen)
+            need = max(1, int(round(config.clear_s * rate)))
+            j = _cleared(st.T, st.h, need)
+            if j is not None and (best is None or lo + j < best[0]):
+                best = (lo + j, "cleared", (idx, float(st.T[j]), float(st.h[j])))
+        if best is None:
+            pos = hi
+            continue
+        k, what, payload = best
+        if what == "fault":
+            sensor, model, th, st, local, lo = payload
+            ev = _isolate(mon, sensor, members, model, st, local, lo, stacks, Bn, Bmin)
+            ev.t_ns, ev.epoch = int(stacks.t_ns[k]), k
+            events.append(ev)
+            if ev.imu is None:
+                done[sensor] = True
+                traces[sensor].T[k + 1 :] = np.nan
+                traces[sensor].h[k + 1 :] = np.nan
+            else:
+                i = model.names.index(ev.imu)
+                imu = int(np.flatnonzero(members[sensor])[i])
+                members[sensor] = members[sensor].copy()
+                members[sensor][imu] = False
+                member_track[sensor][k:, imu] = False
+                if config.clear_s is not None:
+                    mask = members[sensor].copy()
+                    mask[imu] = True
+                    pending.append((sensor, imu, k, mask, st.baseline[local].copy()))
+        else:
+            idx, T, h = payload
+            sensor, imu = pending.pop(idx)[:2]
+            members[sensor] = members[sensor].copy()
+            members[sensor][imu] = True
+            member_track[sensor][k:, imu] = True
+            events.append(FdirEvent(int(stacks.t_ns[k]), array.names[imu], sensor, "cleared", T, h, epoch=k))
+        pos = k + 1
+    dof = {}
+    thr = {}
+    for s in SENSORS:
+        got = mon.model(s, np.ones(n_imu, dtype=bool))
+        if got is not None:
+            dof[s], thr[s] = got[0].dof, got[1].full
+    return FdirResult(events, traces, member_track, sigma, L, thr, dof, rate)
+
+
+def _isolate(mon: _Monitor, sensor: str, members: dict, model: ParityModel, st: Statistic, local: int,
+             lo: int, stacks: Stacks, Bn: int, Bmin: int) -> FdirEvent:
+    z = st.z[local]
+    cnt = max(st.count[local], 1.0)
+    T, h = float(st.T[local]), float(st.h[local])
+    glr = np.einsum("ide,e->id", model.proj, z)
+    scores = np.sum(glr**2, axis=1) / cnt
+    names = model.names
+    ev = FdirEvent(0, None, sensor, "fault", T, h, glr_scores=dict(zip(names, scores.round(6).tolist(), strict=True)))
+    if len(names) < 3:
+        ev.isolation = "not isolable"
+        return ev
+    idx = np.flatnonzero(members[sensor])
+    ratios = np.full(len(names), np.inf)
+    k = lo + local
+    for j, imu in enumerate(idx):
+        sub = members[sensor].copy()
+        sub[imu] = False
+        got = mon.model(sensor, sub)
+        if got is None:
+            continue
+        m2, th2 = got
+        a = max(0, k + 1 - mon.window - Bn)
+        p, ok = _parity(m2, mon.array, sub, stacks, a, k + 1, members["gyro"])
+        s2 = statistic(m2, th2, p, ok, Bn, min(Bmin, k + 1 - a - mon.window))
+        if np.isfinite(s2.h[-1]):
+            ratios[j] = s2.T[-1] / s2.h[-1]
+    ev.loo_ratio = {n: (float(r) if np.isfinite(r) else None) for n, r in zip(names, ratios, strict=True)}
+    best = int(np.argmax(scores))
+    if ratios[best] <= 1.0:
+        ev.isolation = "glr"
+    elif np.min(ratios) <= 1.0:
+        best, ev.isolation = int(np.argmin(ratios)), "leave-one-out"
+    else:
+        ev.isolation = "unconfirmed"
+    ev.imu = names[best]
+    return ev
+
+
+# ---------------------------------------------------------------- recovery
+
+
+def refuse(array: ImuArray, stacks: Stacks, gyro_members: np.ndarray, accel_members: np.ndarray):
+    """Fuse ``stacks`` epoch by epoch from the IMUs each sensor still trusts (and that have data).
+
+    gyro_members, accel_members: (m, N) bool. Returns (ω (m, 3) rad/s, a (m, 3) m/s²) in the
+    virtual frame, NaN where fewer than two IMUs remain or the reduced geometry cannot observe a.
+    """
+    m, n = stacks.valid.shape
+    g_ok, a_ok = gyro_members & stacks.valid, accel_members & stacks.valid
+    bits = 1 << np.arange(n)
+    codes = (g_ok.astype(np.int64) @ bits) | ((a_ok.astype(np.int64) @ bits) << n)
+    omega, accel = np.full((m, 3), np.nan), np.full((m, 3), np.nan)
+    for code in np.unique(codes):
+        gm = (int(code) >> np.arange(n)) & 1 == 1
+        am = (int(code) >> (n + np.arange(n))) & 1 == 1
+        if gm.sum() < 2 or am.sum() < 2:
+            continue
+        rows = np.flatnonzero(codes == code)
+        try:
+            mg, ma = _subset(array, gm).maps(), _subset(array, am).maps()
+        except VimuError:
+            continue
+        w = stacks.gyro[rows][:, gm].reshape(rows.size, -1) @ mg.gyro.T
+        a = stacks.accel[rows][:, am].reshape(rows.size, -1) @ ma.accel.T - quadratic_rates(w) @ ma.accel_q.T
+        omega[rows], accel[rows] = w, a
+    return omega, accel
+
+
+@dataclass
+class Segment:
+    """One stretch of the record fused from a fixed member set; gains: virtual σ per unit IMU σ (3,);
+    virtual_sigma: from the whitening σ through the reduced maps (rad/s, m/s² per sample)."""
+
+    t_ns: int
+    gyro_imus: list[str]
+    accel_imus: list[str]
+    gain_gyro: list[float]
+    gain_accel: list[float]
+    virtual_gyro_sigma: list[float]
+    virtual_accel_sigma: list[float]
+
+
+def segments(array: ImuArray, result: FdirResult, t_ns: np.ndarray) -> list[Segment]:
+    """The member sets in force over the record (one per event, the first from the start)."""
+    starts = [0] + sorted({e.epoch for e in result.events})
+    out = []
+    for k in starts:
+        gm, am = result.members["gyro"][k], result.members["accel"][k]
+        sg, sa = array.subset(gm), array.subset(am)
+        try:
+            gg, ga = sg.gains()["gyro"], sa.gains()["accel"]
+            vg = np.sqrt(np.diag(sg.covariance(result.sigma["gyro"][gm], "gyro")))
+            va = np.sqrt(np.diag(sa.covariance(result.sigma["accel"][am], "accel")))
+        except VimuError:
+            gg = ga = vg = va = np.full(3, np.nan)
+        out.append(Segment(int(t_ns[k]), list(sg.names), list(sa.names), gg.tolist(), ga.tolist(),
+                           vg.tolist(), va.tolist()))
+    return out
+
+
+# ---------------------------------------------------------------- scoring against injected truth
+
+
+def score_events(events: Sequence[FdirEvent], truth: Sequence[dict], t_end_ns: int) -> list[dict]:
+    """Per true fault: detected (first matching-sensor fault event inside its span), delay s, isolated
+    IMU correct; events matching no fault are false alarms (returned with ``"fault": None``)."""
+    used = set()
+    rows = []
+    for f in truth:
+        start, end = f["start_ns"], f["end_ns"] if f["end_ns"] is not None else t_end_ns
+        hit = None
+        for j, e in enumerate(events):
+            if e.kind == "fault" and e.sensor in f["sensors"] and start <= e.t_ns <= end and j not in used:
+                hit = j
+                break
+        row = {"fault": f["spec"], "detected": hit is not None, "delay_s": None, "imu": None, "correct": False}
+        if hit is not None:
+            used.add(hit)
+            e = events[hit]
+            row.update(delay_s=(e.t_ns - start) * 1e-9, imu=e.imu, sensor=e.sensor, correct=e.imu == f["imu"])
+        rows.append(row)
+    for j, e in enumerate(events):
+        if e.kind == "fault" and j not in used:
+            rows.append({"fault": None, "false_alarm": True, "t_ns": e.t_ns, "imu": e.imu, "sensor": e.sensor})
+    return rows
+
+
+# ---------------------------------------------------------------- the pipeline: fuse, detect, re-fuse
+
+NOISE_SOURCES = ("residual", "calibration")
+
+
+@dataclass
+class FdirFusion:
+    """The virtual IMU after FDIR (``fusion.samples`` re-fused from the first event on) and what FDIR did."""
+
+    fusion: object  # vimu.fusion.virtual.FusionResult
+    fdir: FdirResult
+    stacks: Stacks
+    segments: list[Segment]
+    noise_source: str
+
+    def summary(self) -> dict:
+        r = self.fdir
+        return {
+            "noise_source": self.noise_source,
+            "rate_hz": r.rate_hz,
+            "window_epochs": r.window,
+            "dof": r.dof,
+            "threshold": r.thresholds,
+            "sigma_gyro": r.sigma["gyro"].tolist(),
+            "sigma_accel": r.sigma["accel"].tolist(),
+            "events": [e.to_dict() for e in r.events],
+            "segments": [asdict(s) for s in self.segments],
+        }
+
+
+def member_sigmas(summary, calibs: dict[str, ImuCalibration], noise: str) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) gyro and accel per-sample σ of the members: the fusion's residual estimate or Kalibr's densities."""
+    if noise not in NOISE_SOURCES:
+        raise VimuError(f"unknown noise source {noise!r}; one of {', '.join(NOISE_SOURCES)}", source="fdir",
+                        field="noise")
+    sg, sa = [], []
+    for rep in summary.imus:
+        if noise == "residual" and rep.gyro_sigma is not None and rep.accel_sigma is not None:
+            sg.append(rep.gyro_sigma)
+            sa.append(rep.accel_sigma)
+            continue
+        c = calibs[rep.name]
+        if c.noise is None:
+            raise VimuError(f"no residual noise estimate and no calibration densities for {rep.name}",
+                            source="fdir", field="noise")
+        root = np.sqrt(1e3 / rep.period_ms)
+        sg.append([c.noise.gyro_white * root] * 3)
+        sa.append([c.noise.accel_white * root] * 3)
+    # A channel the NNLS put at zero would make the whitening blow up: floor at a tenth of the median.
+    out = []
+    for s in (np.array(sg), np.array(sa)):
+        out.append(np.maximum(s, 0.1 * np.median(s)))
+    return out[0], out[1]
+
+
+def fdir_fusion(
+    streams: dict[str, ImuSamples],
+    calibs: dict[str, ImuCalibration],
+    fusion_config=None,
+    config: FdirConfig | None = None,
+    *,
+    names: Sequence[str] | None = None,
+    noise: str = "residual",
+) -> FdirFusion:
+    """:func:`vimu.fusion.virtual.virtual_imu`, then FDIR on the same corrected, aligned members,
+    then the output re-fused without each isolated IMU's sensor from its detection epoch on."""
+    from vimu.fusion.timealign import nominal_period_ns
+    from vimu.fusion.virtual import FusionConfig, virtual_imu
+
+    fusion_config = fusion_config or FusionConfig()
+    result = virtual_imu(streams, calibs, fusion_config, names=names)
+    s = result.summary
+    biases = [None if r.gyro_bias is None else (np.array(r.gyro_bias), np.array(r.accel_bias)) for r in s.imus]
+    gaps = [fusion_config.max_gap_periods * nominal_period_ns(streams[n].t_ns) for n in s.names]
+    stacks = aligned_stacks(streams, calibs, s.names, result.samples.t_ns, gaps, biases)
+    sg, sa = member_sigmas(s, calibs, noise)
+    fd = run_fdir(result.array, stacks, sg, sa, config)
+    if fd.events:
+        k = min(e.epoch for e in fd.events)
+        sub = Stacks(stacks.t_ns[k:], stacks.gyro[k:], stacks.accel[k:], stacks.valid[k:], stacks.var_factor)
+        omega, accel = refuse(result.array, sub, fd.members["gyro"][k:], fd.members["accel"][k:])
+        keep = np.isfinite(omega).all(axis=1) & np.isfinite(accel).all(axis=1)
+        smp = result.samples
+        t = np.concatenate([smp.t_ns[:k], smp.t_ns[k:][keep]])
+        g = np.concatenate([smp.gyro[:k], omega[keep]])
+        a = np.concatenate([smp.accel[:k], accel[keep]])
+        result.samples = ImuSamples(t, g, a, frame=smp.frame, name=smp.name)
+        if result.alpha is not None:
+            result.alpha = np.concatenate([result.alpha[:k], np.full((int(keep.sum()), 3), np.nan)])
+        result.n_used = np.concatenate([result.n_used[:k], result.n_used[k:][keep]])
+    return FdirFusion(result, fd, stacks, segments(result.array, fd, stacks.t_ns), noise)
