@@ -13,6 +13,8 @@ from vimu.core.errors import VimuError
 # Subcommand modules in vimu.commands, in the order `vimu --help` lists them.
 COMMANDS: tuple[str, ...] = (
     "fuse",
+    "fdir",
+    "inject",
     "array",
     "eval",
     "simulate",

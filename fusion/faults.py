@@ -68,20 +68,29 @@ def parse_fault(text: str, *, source: str = "--fault") -> FaultSpec:
         )
     kind = m["kind"].lower()
     if kind not in KINDS:
-        raise VimuError(f"unknown fault kind {m['kind']!r} in {text!r}; one of {', '.join(KINDS)}",
-                        source=source, field="KIND")
+        raise VimuError(
+            f"unknown fault kind {m['kind']!r} in {text!r}; one of {', '.join(KINDS)}",
+            source=source,
+            field="KIND",
+        )
     chans: list[int] = []
     for part in re.split(r"[+,]", m["ch"].lower()):
         names = GROUPS.get(part, (part,))
         for c in names:
             if c not in CHANNELS:
-                raise VimuError(f"unknown channel {part!r} in {text!r}; use {', '.join(CHANNELS)}, gyro, accel "
-                                "or all", source=source, field="CHANNELS")
+                raise VimuError(
+                    f"unknown channel {part!r} in {text!r}; use {', '.join(CHANNELS)}, gyro, accel or all",
+                    source=source,
+                    field="CHANNELS",
+                )
             if CHANNELS.index(c) not in chans:
                 chans.append(CHANNELS.index(c))
     if kind == "dropout" and len(chans) != 6:
-        raise VimuError(f"a dropout removes whole samples: CHANNELS must be 'all' in {text!r}", source=source,
-                        field="CHANNELS")
+        raise VimuError(
+            f"a dropout removes whole samples: CHANNELS must be 'all' in {text!r}",
+            source=source,
+            field="CHANNELS",
+        )
     mag_text = m["mag"].strip()
     if kind in ("stuck", "dropout") and mag_text in ("", "-"):
         mag = 0.0
@@ -89,11 +98,16 @@ def parse_fault(text: str, *, source: str = "--fault") -> FaultSpec:
         try:
             mag = float(mag_text)
         except ValueError:
-            raise VimuError(f"magnitude {mag_text!r} in {text!r} is not a number", source=source,
-                            field="MAGNITUDE") from None
-        if not np.isfinite(mag) or (kind in ("spikes", "noise", "saturation") and mag <= 0):
-            raise VimuError(f"magnitude {mag_text!r} in {text!r} must be finite{' and > 0' if kind in ('spikes', 'noise', 'saturation') else ''}",
-                            source=source, field="MAGNITUDE")
+            raise VimuError(
+                f"magnitude {mag_text!r} in {text!r} is not a number", source=source, field="MAGNITUDE"
+            ) from None
+        positive = kind in ("spikes", "noise", "saturation")
+        if not np.isfinite(mag) or (positive and mag <= 0):
+            raise VimuError(
+                f"magnitude {mag_text!r} in {text!r} must be finite{' and > 0' if positive else ''}",
+                source=source,
+                field="MAGNITUDE",
+            )
     span = m["span"].split("-")
     try:
         start = float(span[0])
@@ -101,22 +115,35 @@ def parse_fault(text: str, *, source: str = "--fault") -> FaultSpec:
         if len(span) > 2:
             raise ValueError
     except ValueError:
-        raise VimuError(f"span {m['span']!r} in {text!r} is not START or START-END seconds", source=source,
-                        field="START") from None
+        raise VimuError(
+            f"span {m['span']!r} in {text!r} is not START or START-END seconds", source=source, field="START"
+        ) from None
     if start < 0 or (end is not None and end <= start):
-        raise VimuError(f"span {m['span']!r} in {text!r} needs 0 <= START < END", source=source,
-                        field="START" if start < 0 else "END")
+        raise VimuError(
+            f"span {m['span']!r} in {text!r} needs 0 <= START < END",
+            source=source,
+            field="START" if start < 0 else "END",
+        )
     return FaultSpec(text.strip(), m["imu"], kind, tuple(chans), mag, start, end)
 
 
-def check_fault(f: FaultSpec, imus: Sequence[str], duration_s: dict[str, float], source: str = "--fault") -> None:
+def check_fault(
+    f: FaultSpec, imus: Sequence[str], duration_s: dict[str, float], source: str = "--fault"
+) -> None:
     """The fault names a known IMU and starts inside its record."""
     if f.imu not in imus:
-        raise VimuError(f"unknown IMU {f.imu!r} in {f.spec!r}; the record has {', '.join(imus)}", source=source,
-                        field="IMU")
+        raise VimuError(
+            f"unknown IMU {f.imu!r} in {f.spec!r}; the record has {', '.join(imus)}",
+            source=source,
+            field="IMU",
+        )
     if f.start_s >= duration_s[f.imu]:
-        raise VimuError(f"START {f.start_s:g} s in {f.spec!r} is past the end of {f.imu}'s record "
-                        f"({duration_s[f.imu]:.3f} s)", source=source, field="START")
+        raise VimuError(
+            f"START {f.start_s:g} s in {f.spec!r} is past the end of {f.imu}'s record "
+            f"({duration_s[f.imu]:.3f} s)",
+            source=source,
+            field="START",
+        )
 
 
 def apply_fault(samples: ImuSamples, fault: FaultSpec, t0_ns: int, seed: int = 0) -> tuple[ImuSamples, dict]:
@@ -158,7 +185,9 @@ def apply_fault(samples: ImuSamples, fault: FaultSpec, t0_ns: int, seed: int = 0
     elif fault.kind == "dropout":
         keep = ~span
     values[np.ix_(rows, ch)] = sub
-    out = ImuSamples(t[keep], values[keep, :3], values[keep, 3:], samples.frame, samples.name, samples.cleaning)
+    out = ImuSamples(
+        t[keep], values[keep, :3], values[keep, 3:], samples.frame, samples.name, samples.cleaning
+    )
     if fault.kind == "dropout":
         out.cleaning = None  # indices no longer refer to these rows
     sensors = fault.sensors

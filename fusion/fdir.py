@@ -34,7 +34,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy import integrate, optimize, stats
+from scipy import integrate, optimize, special, stats
 
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuCalibration, ImuSamples
@@ -57,16 +57,26 @@ class FdirConfig:
     clear_s: clear a fault once the full array stays consistent this long (None: faults stay latched).
     noise_inflation: factor on the whitening σ (a robust margin for unmodelled, correlated errors).
     pd: detection probability the minimum detectable bias is quoted at.
+    adaptive: scale T down by the baseline's parity variance where it exceeds the model's (vibration).
+    tests: ``chi2`` (Σ|p|² over the window, χ²(window·dof)), ``bias`` (|Σp|²/window, the bias GLR,
+    χ²(dof): vibration averages out) or ``both`` (the false-alarm rate split between them).
+    robust: divide T by the record's robust dispersion factor (:func:`dispersion_factor`, ≥ 1).
+    require_confirmation: an alarm no single IMU's removal explains (leave-one-out clears for none:
+    a shock, a common-mode inconsistency) is reported as rejected, not latched.
     """
 
     far_per_hour: float = 1.0
-    window_s: float = 0.2
+    window_s: float = 0.1
     baseline_s: float = 10.0
     min_baseline_s: float = 1.0
-    persistence: tuple[int, int] = (3, 5)
+    persistence: tuple[int, int] = (15, 20)
     clear_s: float | None = None
     noise_inflation: float = 1.0
     pd: float = 0.99
+    adaptive: bool = True
+    robust: bool = True
+    tests: str = "both"
+    require_confirmation: bool = True
 
     def __post_init__(self) -> None:
         k, n = self.persistence
@@ -78,6 +88,7 @@ class FdirConfig:
             (self.clear_s is None or self.clear_s > 0, "clear_s", "must be > 0"),
             (self.noise_inflation > 0, "noise_inflation", "must be > 0"),
             (0 < self.pd < 1, "pd", "must be in (0, 1)"),
+            (self.tests in ("chi2", "bias", "both"), "tests", "must be chi2, bias or both"),
         )
         for ok, name, what in checks:
             if not ok:
@@ -157,34 +168,39 @@ def _projector(cols: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------- thresholds
 
 
+def _chi2_logpdf(x: np.ndarray, k: float) -> np.ndarray:
+    x = np.maximum(x, 1e-300)
+    return (k / 2 - 1) * np.log(x) - x / 2 - (k / 2) * np.log(2.0) - special.gammaln(k / 2)
+
+
 def _upcrossing_probability(h: float, window: int, dof: int) -> float:
-    """P(T_{k−1} ≤ h < T_k) for the moving sum T of ``window`` iid χ²(dof) terms."""
-    rest = stats.chi2((window - 1) * dof) if window > 1 else None
-    one = stats.chi2(dof)
-    if rest is None:
-        return float(one.cdf(h) * one.sf(h))
+    """P(T_{k−1} ≤ h < T_k) for the moving sum T of ``window`` iid χ²(dof) terms.
 
-    def f(s):
-        u = h - s
-        return rest.pdf(s) * one.cdf(u) * one.sf(u)
-
-    lo = max(0.0, rest.ppf(1e-12))
-    val, _ = integrate.quad(f, lo, h, limit=200, points=[max(lo, h - one.ppf(0.5))])
-    return float(val)
+    T_{k−1} = S + x_out, T_k = S + x_in with S ~ χ²((window−1)·dof) and x ~ χ²(dof) independent:
+    the probability is ∫ f_S(h − u) F(u) (1 − F(u)) du over u = h − S ≥ 0 (F the χ²(dof) CDF).
+    """
+    if window == 1:
+        F = special.gammainc(dof / 2, h / 2)
+        return float(F * (1 - F))
+    u_max = min(h, float(special.gammaincinv(dof / 2, 1 - 1e-13)) * 2)
+    u = np.linspace(0.0, u_max, 4001)
+    F = special.gammainc(dof / 2, u / 2)
+    f = np.exp(_chi2_logpdf(h - u, (window - 1) * dof)) * F * (1 - F)
+    return float(integrate.trapezoid(f, u))
 
 
 def threshold_for_far(far_per_hour: float, rate_hz: float, window: int, dof: int) -> float:
     """χ² threshold whose fault-free upcrossing rate is ``far_per_hour`` for white parity."""
     target = far_per_hour / (3600.0 * rate_hz)
-    full = stats.chi2(window * dof)
-    lo, hi = full.ppf(0.5), full.isf(1e-15)
+    D = window * dof
+    lo, hi = float(D), float(special.gammainccinv(D / 2, 1e-15) * 2)
 
     def g(h):
         return np.log(max(_upcrossing_probability(h, window, dof), 1e-300)) - np.log(target)
 
     if g(lo) < 0:
-        return float(lo)
-    return float(optimize.brentq(g, lo, hi, xtol=1e-6 * window * dof))
+        return lo
+    return float(optimize.brentq(g, lo, hi, xtol=1e-6 * D))
 
 
 @dataclass(frozen=True)
@@ -195,12 +211,18 @@ class Thresholds:
     dof: int
     full: float
     tail: float
+    bias: float = np.inf  # threshold of the window-mean (bias GLR) test, χ²(dof)
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
-    def make(cls, far_per_hour: float, rate_hz: float, window: int, dof: int) -> Thresholds:
-        h = threshold_for_far(far_per_hour, rate_hz, window, dof)
-        return cls(window, dof, h, float(stats.chi2(window * dof).sf(h)))
+    def make(
+        cls, far_per_hour: float, rate_hz: float, window: int, dof: int, tests: str = "both"
+    ) -> Thresholds:
+        """Thresholds for ``tests`` (``chi2``, ``bias`` or ``both``; both share the rate half and half)."""
+        far = far_per_hour / 2 if tests == "both" else far_per_hour
+        h = threshold_for_far(far, rate_hz, window, dof) if tests != "bias" else np.inf
+        hb = bias_threshold(far, rate_hz, window, dof) if tests != "chi2" else np.inf
+        return cls(window, dof, h, float(special.gammaincc(window * dof / 2, h / 2)), hb)
 
     def at(self, count: np.ndarray) -> np.ndarray:
         """(n,) thresholds for windows holding ``count`` valid epochs (NaN where none)."""
@@ -209,9 +231,21 @@ class Thresholds:
             if c <= 0:
                 continue
             if c not in self._cache:
-                self._cache[c] = self.full if c == self.window else float(stats.chi2(c * self.dof).isf(self.tail))
+                self._cache[c] = (
+                    self.full
+                    if c == self.window
+                    else float(2 * special.gammainccinv(c * self.dof / 2, self.tail))
+                )
             out[count == c] = self._cache[c]
         return out
+
+
+def bias_threshold(far_per_hour: float, rate_hz: float, window: int, dof: int) -> float:
+    """χ²(dof) threshold of the window-mean test: one independent look per window length, each
+    with false-alarm probability far·window/(3600·rate) (the windows overlap, so this is the
+    rate of separate alarm episodes; measured in bench/fdir.py)."""
+    tail = far_per_hour * window / (3600.0 * rate_hz)
+    return float(2 * special.gammainccinv(dof / 2, min(tail, 0.5)))
 
 
 def minimum_detectable_bias(model: ParityModel, thresholds: Thresholds, pd: float = 0.99) -> np.ndarray:
@@ -298,8 +332,15 @@ def _fused_rate(array: ImuArray, gyro: np.ndarray, valid: np.ndarray, members: n
     return out
 
 
-def _parity(model: ParityModel, array: ImuArray, members: np.ndarray, stacks: Stacks, lo: int, hi: int,
-            gyro_members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _parity(
+    model: ParityModel,
+    array: ImuArray,
+    members: np.ndarray,
+    stacks: Stacks,
+    lo: int,
+    hi: int,
+    gyro_members: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """(parity (k, d) with zeros where not every member is valid, valid (k,)) for epochs [lo, hi)."""
     g = stacks.gyro[lo:hi][:, members]
     ok = stacks.valid[lo:hi][:, members].all(axis=1)
@@ -309,7 +350,10 @@ def _parity(model: ParityModel, array: ImuArray, members: np.ndarray, stacks: St
         omega = _fused_rate(array, stacks.gyro[lo:hi], stacks.valid[lo:hi], gyro_members)
         ok &= np.isfinite(omega).all(axis=1)
         sub = _subset(array, members)
-        m = stacks.accel[lo:hi][:, members].reshape(hi - lo, -1) - quadratic_rates(np.nan_to_num(omega)) @ sub.Q.T
+        m = (
+            stacks.accel[lo:hi][:, members].reshape(hi - lo, -1)
+            - quadratic_rates(np.nan_to_num(omega)) @ sub.Q.T
+        )
     p = np.where(ok[:, None], (model.B @ np.nan_to_num(m).T).T, 0.0)
     return p, ok
 
@@ -325,13 +369,21 @@ def _windowed(x: np.ndarray, n: int) -> np.ndarray:
 @dataclass
 class Statistic:
     """Per epoch: T (k,), threshold h (k,) (NaN: no decision), the window's summed, baseline-removed
-    parity z (k, d), its valid epoch count (k,) and the baseline (k, d) removed."""
+    parity z (k, d), its valid epoch count (k,), the baseline (k, d) removed and the variance scale (k,)."""
 
     T: np.ndarray
     h: np.ndarray
     z: np.ndarray
     count: np.ndarray
     baseline: np.ndarray
+    scale: np.ndarray
+    Tb: np.ndarray  # window-mean (bias GLR) statistic, χ²(d) when healthy
+    hb: np.ndarray
+
+    def ratio(self) -> np.ndarray:
+        """(k,) the larger of T/h and Tb/hb (> 1: an alarm; NaN: no decision)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.fmax(self.T / self.h, self.Tb / self.hb)
 
 
 def statistic(
@@ -341,9 +393,19 @@ def statistic(
     ok: np.ndarray,
     baseline_n: int,
     min_baseline_n: int,
-    frozen: np.ndarray | None = None,
+    frozen: tuple[np.ndarray, float] | None = None,
+    adaptive: bool = True,
+    dispersion: float = 1.0,
+    bias_dispersion: float = 1.0,
 ) -> Statistic:
-    """The windowed, baseline-removed χ² statistic of parity vectors (k, d) (valid mask ``ok``)."""
+    """The windowed, baseline-removed χ² statistic of parity vectors (k, d) (valid mask ``ok``).
+
+    adaptive: divide T by the baseline's own parity variance per dof where that exceeds 1 (the
+    model's): vibration above the record's average level is not a fault. dispersion: the record's
+    robust dispersion factor (:func:`dispersion_factor`) of that adaptive statistic, applied on top.
+    frozen: (baseline
+    (d,), variance scale) fixed at a fault's latch, for clearing.
+    """
     L = thresholds.window
     k = parity.shape[0]
     okf = ok.astype(float)
@@ -361,26 +423,67 @@ def statistic(
         bsum = pick(P1, e) - pick(P1, s)
         bcnt = pick(C1, e) - pick(C1, s)
         b = bsum / np.maximum(bcnt, 1)[:, None]
+        scale = np.full(k, float(dispersion))
+        if adaptive:
+            Q1 = np.cumsum(np.sum(parity**2, axis=1))
+            bsq = pick(Q1, e) - pick(Q1, s)
+            var = (bsq - bcnt * np.sum(b * b, axis=1)) / np.maximum((bcnt - 1) * parity.shape[1], 1)
+            scale = np.maximum(var, 1.0) * dispersion
     else:
-        b = np.broadcast_to(frozen, parity.shape)
+        b = np.broadcast_to(frozen[0], parity.shape)
         bcnt = np.full(k, float(baseline_n))
+        scale = np.full(k, frozen[1])
     T = S2 - 2 * np.sum(b * S1, axis=1) + cnt * np.sum(b * b, axis=1)
-    T = T / (1.0 + 1.0 / np.maximum(bcnt, 1))
+    T = T / ((1.0 + 1.0 / np.maximum(bcnt, 1)) * scale)
     h = thresholds.at(cnt.astype(int))
     h[bcnt < min_baseline_n] = np.nan
-    return Statistic(T, h, S1 - cnt[:, None] * b, cnt, b)
+    z = S1 - cnt[:, None] * b
+    # Window-mean test: Var z = cnt (1 + cnt / bcnt) per dof for white parity.
+    Tb = np.sum(z * z, axis=1) / (np.maximum(cnt, 1) * (1.0 + cnt / np.maximum(bcnt, 1)) * scale / dispersion)
+    Tb /= bias_dispersion
+    hb = np.where(np.isfinite(h) | (bcnt >= min_baseline_n) & (cnt > 0), thresholds.bias, np.nan)
+    return Statistic(T, h, z, cnt, b, scale, Tb, hb)
 
 
-def _latch(T: np.ndarray, h: np.ndarray, k: int, n: int) -> int | None:
-    """First index where k of the last n epochs exceeded their threshold."""
-    above = (T > h).astype(np.int64)  # NaN thresholds compare False
+def bias_dispersion_factor(Tb: np.ndarray, dof: int) -> float:
+    """The window-mean statistic's 90th percentile over χ²(dof)'s (≥ 1): its robust scale.
+
+    1 for white parity; larger where the parity holds motion-correlated structure. The 90th
+    percentile, not the median: that structure is intermittent (turns, bumps), and a fault
+    disturbs fewer than a tenth of the epochs of any record long enough to judge.
+    """
+    Tb = Tb[np.isfinite(Tb)]
+    if Tb.size < 100:
+        return 1.0
+    return float(max(1.0, np.quantile(Tb, 0.9) / (2 * special.gammaincinv(dof / 2, 0.9))))
+
+
+def dispersion_factor(T: np.ndarray, dof: int) -> float:
+    """How much wider than χ²(D) the record's statistic is, from robust quantiles (≥ 1).
+
+    For T = g·χ²(ν) (Satterthwaite), median ≈ g·ν and IQR ≈ 1.349·g·√(2ν), so
+    g ≈ (IQR / 1.908)² / median: 1 for white parity, larger where vibration and asynchronous
+    sampling make the parity correlated and heavy-tailed. Quartiles ignore the minority of
+    epochs a fault disturbs.
+    """
+    T = T[np.isfinite(T)]
+    if T.size < 100:
+        return 1.0
+    q25, q50, q75 = np.quantile(T, [0.25, 0.5, 0.75])
+    del dof
+    return float(max(1.0, ((q75 - q25) / 1.9078) ** 2 / max(q50, 1e-12)))
+
+
+def _latch(ratio: np.ndarray, k: int, n: int) -> int | None:
+    """First index where k of the last n epochs exceeded their threshold (ratio > 1)."""
+    above = (ratio > 1.0).astype(np.int64)  # NaN (no decision) compares False
     hits = np.flatnonzero(_windowed(above, n) >= k)
     return int(hits[0]) if hits.size else None
 
 
-def _cleared(T: np.ndarray, h: np.ndarray, n: int) -> int | None:
+def _cleared(ratio: np.ndarray, n: int) -> int | None:
     """First index ending n consecutive epochs below threshold."""
-    below = (T <= h).astype(np.int64)
+    below = (ratio <= 1.0).astype(np.int64)
     hits = np.flatnonzero(_windowed(below, n) >= n)
     return int(hits[0]) if hits.size else None
 
@@ -399,6 +502,7 @@ class FdirEvent:
     statistic: float
     threshold: float
     isolation: str = "glr"  # "glr" (confirmed), "leave-one-out", "unconfirmed", "not isolable"
+    test: str = "chi2"  # which statistic fired: "chi2" (window χ²) or "bias" (window mean)
     glr_scores: dict[str, float] = field(default_factory=dict)
     loo_ratio: dict[str, float] = field(default_factory=dict)  # leave-one-out T / threshold
     epoch: int = -1
@@ -409,16 +513,40 @@ class FdirEvent:
 
 @dataclass
 class SensorTrace:
-    """The statistic actually monitored for one sensor, per epoch (NaN before any decision)."""
+    """The statistics actually monitored for one sensor, per epoch (NaN where no decision):
+    T, h the window χ² and its threshold, Tb, hb the window-mean test and its threshold."""
 
     T: np.ndarray
     h: np.ndarray
+    Tb: np.ndarray
+    hb: np.ndarray
+
+    @classmethod
+    def empty(cls, m: int) -> SensorTrace:
+        return cls(*(np.full(m, np.nan) for _ in range(4)))
+
+    def fill(self, lo: int, hi: int, st: Statistic, off: int) -> None:
+        self.T[lo:hi], self.h[lo:hi], self.Tb[lo:hi], self.hb[lo:hi] = (
+            st.T[off:],
+            st.h[off:],
+            st.Tb[off:],
+            st.hb[off:],
+        )
+
+    def blank(self, k: int) -> None:
+        for a in (self.T, self.h, self.Tb, self.hb):
+            a[k:] = np.nan
+
+    def ratio(self) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.fmax(self.T / self.h, self.Tb / self.hb)
 
 
 @dataclass
 class FdirResult:
     """events in time order; traces per sensor; gyro_members/accel_members: (m, N) bool, which IMU each
-    sensor fuses at each epoch after FDIR; sigma per sensor (N, 3) used; dof and window per sensor."""
+    sensor fuses at each epoch after FDIR; sigma per sensor (N, 3) used; dof and window per sensor;
+    rejected: alarms that leave-one-out could not pin on one IMU (not latched)."""
 
     events: list[FdirEvent]
     traces: dict[str, SensorTrace]
@@ -428,6 +556,10 @@ class FdirResult:
     thresholds: dict[str, float]
     dof: dict[str, int]
     rate_hz: float
+    rejected: list[FdirEvent] = field(default_factory=list)  # alarms no single IMU explains
+    dispersion: dict[str, float] = field(default_factory=dict)  # robust factor T was divided by
+    bias_dispersion: dict[str, float] = field(default_factory=dict)  # same for the window-mean test
+    bias_thresholds: dict[str, float] = field(default_factory=dict)
 
 
 class _Monitor:
@@ -436,6 +568,22 @@ class _Monitor:
     def __init__(self, array: ImuArray, sigma: dict, config: FdirConfig, rate: float, window: int):
         self.array, self.sigma, self.config, self.rate, self.window = array, sigma, config, rate, window
         self._models: dict = {}
+        self.dispersion = dict.fromkeys(SENSORS, 1.0)
+        self.bias_dispersion = dict.fromkeys(SENSORS, 1.0)
+
+    def statistic(self, sensor, model, th, p, ok, Bn, Bmin, **kw) -> Statistic:
+        return statistic(
+            model,
+            th,
+            p,
+            ok,
+            Bn,
+            Bmin,
+            adaptive=self.config.adaptive,
+            dispersion=self.dispersion[sensor],
+            bias_dispersion=self.bias_dispersion[sensor],
+            **kw,
+        )
 
     def model(self, sensor: str, members: np.ndarray) -> tuple[ParityModel, Thresholds] | None:
         key = (sensor, members.tobytes())
@@ -449,7 +597,9 @@ class _Monitor:
                 except VimuError:
                     self._models[key] = None
                 else:
-                    th = Thresholds.make(self.config.far_per_hour, self.rate, self.window, model.dof)
+                    th = Thresholds.make(
+                        self.config.far_per_hour, self.rate, self.window, model.dof, self.config.tests
+                    )
                     self._models[key] = (model, th)
         return self._models[key]
 
@@ -479,14 +629,24 @@ def run_fdir(
     sigma = {"gyro": np.asarray(sigma_gyro, float) * scale, "accel": np.asarray(sigma_accel, float) * scale}
     mon = _Monitor(array, sigma, config, rate, L)
     history = L + Bn
+    everyone = np.ones(n_imu, dtype=bool)
+    if config.robust:
+        for sensor in sensors:
+            got = mon.model(sensor, everyone)
+            if got is not None:
+                p, ok = _parity(got[0], array, everyone, stacks, 0, min(m, CHUNK_EPOCHS), everyone)
+                st = statistic(got[0], got[1], p, ok, Bn, Bmin, adaptive=config.adaptive)
+                mon.dispersion[sensor] = dispersion_factor(st.T[np.isfinite(st.h)], got[0].dof)
+                mon.bias_dispersion[sensor] = bias_dispersion_factor(st.Tb[np.isfinite(st.hb)], got[0].dof)
 
     members = {s: np.ones(n_imu, dtype=bool) for s in SENSORS}
     member_track = {s: np.ones((m, n_imu), dtype=bool) for s in SENSORS}
-    traces = {s: SensorTrace(np.full(m, np.nan), np.full(m, np.nan)) for s in sensors}
+    traces = {s: SensorTrace.empty(m) for s in sensors}
     done = {s: False for s in sensors}
     # Faults that may clear: (sensor, imu index, latch epoch, member mask at the latch, frozen baseline).
-    pending: list[tuple[str, int, int, np.ndarray, np.ndarray]] = []
+    pending: list[tuple[str, int, int, np.ndarray, tuple]] = []
     events: list[FdirEvent] = []
+    rejected: list[FdirEvent] = []
     pos = 0
     while pos < m:
         hi = min(m, pos + CHUNK_EPOCHS)
@@ -500,14 +660,13 @@ def run_fdir(
             model, th = got
             lo = max(0, pos - history)
             p, ok = _parity(model, array, members[sensor], stacks, lo, hi, members["gyro"])
-            st = statistic(model, th, p, ok, Bn, Bmin)
+            st = mon.statistic(sensor, model, th, p, ok, Bn, Bmin)
             off = pos - lo
-            traces[sensor].T[pos:hi] = st.T[off:]
-            traces[sensor].h[pos:hi] = st.h[off:]
-            j = _latch(st.T[off:], st.h[off:], kk, nn)
+            traces[sensor].fill(pos, hi, st, off)
+            j = _latch(st.ratio()[off:], kk, nn)
             if j is not None and (best is None or pos + j < best[0]):
                 best = (pos + j, "fault", (sensor, model, th, st, off + j, lo))
-        for idx, (sensor, imu, k0, mask, frozen) in enumerate(pending):
+        for idx, (sensor, _imu, k0, mask, frozen) in enumerate(pending):
             got = mon.model(sensor, mask)
             if got is None:
                 continue
@@ -516,9 +675,9 @@ def run_fdir(
             if lo >= hi:
                 continue
             p, ok = _parity(model, array, mask, stacks, lo, hi, members["gyro"])
-            st = statistic(model, th, p, ok, Bn, 0, frozen=frozen)
+            st = mon.statistic(sensor, model, th, p, ok, Bn, 0, frozen=frozen)
             need = max(1, int(round(config.clear_s * rate)))
-            j = _cleared(st.T, st.h, need)
+            j = _cleared(st.ratio(), need)
             if j is not None and (best is None or lo + j < best[0]):
                 best = (lo + j, "cleared", (idx, float(st.T[j]), float(st.h[j])))
         if best is None:
@@ -529,11 +688,16 @@ def run_fdir(
             sensor, model, th, st, local, lo = payload
             ev = _isolate(mon, sensor, members, model, st, local, lo, stacks, Bn, Bmin)
             ev.t_ns, ev.epoch = int(stacks.t_ns[k]), k
+            if ev.isolation == "unconfirmed" and config.require_confirmation:
+                rejected.append(ev)
+                below = np.flatnonzero(~(st.ratio()[local:] > 1.0))
+                pos = k + (int(below[0]) if below.size else len(st.T) - local)
+                pos = max(pos, k + 1)
+                continue
             events.append(ev)
             if ev.imu is None:
                 done[sensor] = True
-                traces[sensor].T[k + 1 :] = np.nan
-                traces[sensor].h[k + 1 :] = np.nan
+                traces[sensor].blank(k + 1)
             else:
                 i = model.names.index(ev.imu)
                 imu = int(np.flatnonzero(members[sensor])[i])
@@ -543,7 +707,9 @@ def run_fdir(
                 if config.clear_s is not None:
                     mask = members[sensor].copy()
                     mask[imu] = True
-                    pending.append((sensor, imu, k, mask, st.baseline[local].copy()))
+                    pending.append(
+                        (sensor, imu, k, mask, (st.baseline[local].copy(), float(st.scale[local])))
+                    )
         else:
             idx, T, h = payload
             sensor, imu = pending.pop(idx)[:2]
@@ -552,24 +718,57 @@ def run_fdir(
             member_track[sensor][k:, imu] = True
             events.append(FdirEvent(int(stacks.t_ns[k]), array.names[imu], sensor, "cleared", T, h, epoch=k))
         pos = k + 1
-    dof = {}
-    thr = {}
+    dof, thr, bthr = {}, {}, {}
     for s in SENSORS:
         got = mon.model(s, np.ones(n_imu, dtype=bool))
         if got is not None:
-            dof[s], thr[s] = got[0].dof, got[1].full
-    return FdirResult(events, traces, member_track, sigma, L, thr, dof, rate)
+            dof[s], thr[s], bthr[s] = got[0].dof, got[1].full, got[1].bias
+    return FdirResult(
+        events,
+        traces,
+        member_track,
+        sigma,
+        L,
+        thr,
+        dof,
+        rate,
+        rejected,
+        mon.dispersion,
+        mon.bias_dispersion,
+        bthr,
+    )
 
 
-def _isolate(mon: _Monitor, sensor: str, members: dict, model: ParityModel, st: Statistic, local: int,
-             lo: int, stacks: Stacks, Bn: int, Bmin: int) -> FdirEvent:
+def _isolate(
+    mon: _Monitor,
+    sensor: str,
+    members: dict,
+    model: ParityModel,
+    st: Statistic,
+    local: int,
+    lo: int,
+    stacks: Stacks,
+    Bn: int,
+    Bmin: int,
+) -> FdirEvent:
     z = st.z[local]
     cnt = max(st.count[local], 1.0)
-    T, h = float(st.T[local]), float(st.h[local])
+    T, h, test = float(st.T[local]), float(st.h[local]), "chi2"
+    if not st.T[local] > st.h[local]:
+        T, h, test = float(st.Tb[local]), float(st.hb[local]), "bias"
     glr = np.einsum("ide,e->id", model.proj, z)
     scores = np.sum(glr**2, axis=1) / cnt
     names = model.names
-    ev = FdirEvent(0, None, sensor, "fault", T, h, glr_scores=dict(zip(names, scores.round(6).tolist(), strict=True)))
+    ev = FdirEvent(
+        0,
+        None,
+        sensor,
+        "fault",
+        T,
+        h,
+        test=test,
+        glr_scores=dict(zip(names, scores.round(6).tolist(), strict=True)),
+    )
     if len(names) < 3:
         ev.isolation = "not isolable"
         return ev
@@ -585,9 +784,10 @@ def _isolate(mon: _Monitor, sensor: str, members: dict, model: ParityModel, st: 
         m2, th2 = got
         a = max(0, k + 1 - mon.window - Bn)
         p, ok = _parity(m2, mon.array, sub, stacks, a, k + 1, members["gyro"])
-        s2 = statistic(m2, th2, p, ok, Bn, min(Bmin, k + 1 - a - mon.window))
-        if np.isfinite(s2.h[-1]):
-            ratios[j] = s2.T[-1] / s2.h[-1]
+        s2 = mon.statistic(sensor, m2, th2, p, ok, Bn, min(Bmin, k + 1 - a - mon.window))
+        r = s2.ratio()[-1]
+        if np.isfinite(r):
+            ratios[j] = r
     ev.loo_ratio = {n: (float(r) if np.isfinite(r) else None) for n, r in zip(names, ratios, strict=True)}
     best = int(np.argmax(scores))
     if ratios[best] <= 1.0:
@@ -657,8 +857,17 @@ def segments(array: ImuArray, result: FdirResult, t_ns: np.ndarray) -> list[Segm
             va = np.sqrt(np.diag(sa.covariance(result.sigma["accel"][am], "accel")))
         except VimuError:
             gg = ga = vg = va = np.full(3, np.nan)
-        out.append(Segment(int(t_ns[k]), list(sg.names), list(sa.names), gg.tolist(), ga.tolist(),
-                           vg.tolist(), va.tolist()))
+        out.append(
+            Segment(
+                int(t_ns[k]),
+                list(sg.names),
+                list(sa.names),
+                gg.tolist(),
+                ga.tolist(),
+                vg.tolist(),
+                va.tolist(),
+            )
+        )
     return out
 
 
@@ -677,7 +886,13 @@ def score_events(events: Sequence[FdirEvent], truth: Sequence[dict], t_end_ns: i
             if e.kind == "fault" and e.sensor in f["sensors"] and start <= e.t_ns <= end and j not in used:
                 hit = j
                 break
-        row = {"fault": f["spec"], "detected": hit is not None, "delay_s": None, "imu": None, "correct": False}
+        row = {
+            "fault": f["spec"],
+            "detected": hit is not None,
+            "delay_s": None,
+            "imu": None,
+            "correct": False,
+        }
         if hit is not None:
             used.add(hit)
             e = events[hit]
@@ -685,7 +900,9 @@ def score_events(events: Sequence[FdirEvent], truth: Sequence[dict], t_end_ns: i
         rows.append(row)
     for j, e in enumerate(events):
         if e.kind == "fault" and j not in used:
-            rows.append({"fault": None, "false_alarm": True, "t_ns": e.t_ns, "imu": e.imu, "sensor": e.sensor})
+            rows.append(
+                {"fault": None, "false_alarm": True, "t_ns": e.t_ns, "imu": e.imu, "sensor": e.sensor}
+            )
     return rows
 
 
@@ -712,18 +929,24 @@ class FdirFusion:
             "window_epochs": r.window,
             "dof": r.dof,
             "threshold": r.thresholds,
+            "dispersion": r.dispersion,
+            "bias_dispersion": r.bias_dispersion,
+            "bias_threshold": r.bias_thresholds,
             "sigma_gyro": r.sigma["gyro"].tolist(),
             "sigma_accel": r.sigma["accel"].tolist(),
             "events": [e.to_dict() for e in r.events],
+            "rejected_alarms": [e.to_dict() for e in r.rejected],
             "segments": [asdict(s) for s in self.segments],
         }
 
 
 def member_sigmas(summary, calibs: dict[str, ImuCalibration], noise: str) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 3) gyro and accel per-sample σ of the members: the fusion's residual estimate or Kalibr's densities."""
+    """(N, 3) gyro and accel per-sample σ of the members: the fusion's residual estimate or Kalibr's
+    densities."""
     if noise not in NOISE_SOURCES:
-        raise VimuError(f"unknown noise source {noise!r}; one of {', '.join(NOISE_SOURCES)}", source="fdir",
-                        field="noise")
+        raise VimuError(
+            f"unknown noise source {noise!r}; one of {', '.join(NOISE_SOURCES)}", source="fdir", field="noise"
+        )
     sg, sa = [], []
     for rep in summary.imus:
         if noise == "residual" and rep.gyro_sigma is not None and rep.accel_sigma is not None:
@@ -732,8 +955,11 @@ def member_sigmas(summary, calibs: dict[str, ImuCalibration], noise: str) -> tup
             continue
         c = calibs[rep.name]
         if c.noise is None:
-            raise VimuError(f"no residual noise estimate and no calibration densities for {rep.name}",
-                            source="fdir", field="noise")
+            raise VimuError(
+                f"no residual noise estimate and no calibration densities for {rep.name}",
+                source="fdir",
+                field="noise",
+            )
         root = np.sqrt(1e3 / rep.period_ms)
         sg.append([c.noise.gyro_white * root] * 3)
         sa.append([c.noise.accel_white * root] * 3)
@@ -761,7 +987,9 @@ def fdir_fusion(
     fusion_config = fusion_config or FusionConfig()
     result = virtual_imu(streams, calibs, fusion_config, names=names)
     s = result.summary
-    biases = [None if r.gyro_bias is None else (np.array(r.gyro_bias), np.array(r.accel_bias)) for r in s.imus]
+    biases = [
+        None if r.gyro_bias is None else (np.array(r.gyro_bias), np.array(r.accel_bias)) for r in s.imus
+    ]
     gaps = [fusion_config.max_gap_periods * nominal_period_ns(streams[n].t_ns) for n in s.names]
     stacks = aligned_stacks(streams, calibs, s.names, result.samples.t_ns, gaps, biases)
     sg, sa = member_sigmas(s, calibs, noise)
@@ -780,3 +1008,53 @@ def fdir_fusion(
             result.alpha = np.concatenate([result.alpha[:k], np.full((int(keep.sum()), 3), np.nan)])
         result.n_used = np.concatenate([result.n_used[:k], result.n_used[k:][keep]])
     return FdirFusion(result, fd, stacks, segments(result.array, fd, stacks.t_ns), noise)
+
+
+def glr_scores(
+    array: ImuArray, stacks: Stacks, sigma: np.ndarray, sensor: str, config: FdirConfig
+) -> np.ndarray:
+    """(m, N) each IMU's bias GLR score over the sliding window, for the full array (for plots)."""
+    rate = stacks.rate_hz
+    L = max(1, int(round(config.window_s * rate)))
+    Bn = max(1, int(round(config.baseline_s * rate)))
+    Bmin = max(1, int(round(config.min_baseline_s * rate)))
+    scale = np.sqrt(stacks.var_factor)[:, None] * config.noise_inflation
+    model = parity_model(array, sensor, np.asarray(sigma) * scale)
+    th = Thresholds(L, model.dof, 1.0, 0.5)  # only the sums are used
+    everyone = np.ones(len(array), dtype=bool)
+    out = np.full((stacks.t_ns.shape[0], len(array)), np.nan)
+    for lo in range(0, stacks.t_ns.shape[0], CHUNK_EPOCHS):
+        a = max(0, lo - L - Bn)
+        hi = min(stacks.t_ns.shape[0], lo + CHUNK_EPOCHS)
+        p, ok = _parity(model, array, everyone, stacks, a, hi, everyone)
+        st = statistic(model, th, p, ok, Bn, Bmin, adaptive=config.adaptive)
+        z = st.z[lo - a :]
+        out[lo:hi] = (
+            np.sum(np.einsum("ide,ke->kid", model.proj, z) ** 2, axis=2)
+            / np.maximum(st.count[lo - a :], 1)[:, None]
+        )
+    return out
+
+
+def detectability(
+    array: ImuArray, sigma_gyro: np.ndarray, sigma_accel: np.ndarray, config: FdirConfig, rate_hz: float
+) -> dict:
+    """Per sensor: parity dof, threshold, per-sample parity σ, minimum detectable bias and isolability,
+    each (N, 3) per IMU and axis (IMU frame); sigmas (N,) or (N, 3) per-sample (rad/s, m/s²)."""
+    L = max(1, int(round(config.window_s * rate_hz)))
+    out = {"rate_hz": rate_hz, "window_epochs": L, "far_per_hour": config.far_per_hour, "pd": config.pd}
+    for sensor, sig in (("gyro", sigma_gyro), ("accel", sigma_accel)):
+        try:
+            model = parity_model(array, sensor, sig)
+        except VimuError as err:
+            out[sensor] = {"dof": 0, "note": err.message}
+            continue
+        th = Thresholds.make(config.far_per_hour, rate_hz, L, model.dof)
+        out[sensor] = {
+            "dof": model.dof,
+            "threshold": th.full,
+            "parity_sigma": model.parity_sigma().tolist(),
+            "mdb": minimum_detectable_bias(model, th, config.pd).tolist(),
+            "isolability": model.isolability().tolist(),
+        }
+    return out

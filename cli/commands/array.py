@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from vimu.core.errors import VimuError
 from vimu.datasets.kalibr import read_imu_chain
 from vimu.fusion.array import DEFAULT_RANK_TOL, build_array
+from vimu.fusion.fdir import FdirConfig, detectability
 
 
 def register(sub) -> None:
@@ -23,6 +24,20 @@ def register(sub) -> None:
     )
     p.add_argument("--rank-tol", type=float, default=DEFAULT_RANK_TOL)
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument(
+        "--far",
+        type=float,
+        default=FdirConfig().far_per_hour,
+        metavar="PER_HOUR",
+        help="FDIR false alarms per hour for the minimum detectable bias (default %(default)s)",
+    )
+    p.add_argument(
+        "--window",
+        type=float,
+        default=FdirConfig().window_s,
+        metavar="S",
+        help="FDIR window in s for the minimum detectable bias (default %(default)s)",
+    )
     p.set_defaults(run=run)
 
 
@@ -62,6 +77,16 @@ def run(args) -> int:
         "gain_accel": gains["accel"].tolist(),
         "warnings": [str(w.message) for w in caught],
     }
+    rate = next((calibs[m].rate_hz for m in members if calibs[m].rate_hz), None) or 100.0
+    noise = [calibs[m].noise for m in members]
+    if len(members) >= 2 and all(n is not None for n in noise):
+        doc["fdir"] = detectability(
+            array,
+            np.array([n.gyro_white for n in noise]) * np.sqrt(rate),
+            np.array([n.accel_white for n in noise]) * np.sqrt(rate),
+            FdirConfig(far_per_hour=args.far, window_s=args.window),
+            rate,
+        )
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0
@@ -81,4 +106,23 @@ def run(args) -> int:
         print(f"warning: {w}")
     print(f"noise gain gyro:  {np.array2string(gains['gyro'], precision=3)}")
     print(f"noise gain accel: {np.array2string(gains['accel'], precision=3)}")
+    fd = doc.get("fdir")
+    if fd is None:
+        print("FDIR: no noise densities in the calibration, no minimum detectable bias")
+        return 0
+    print(
+        f"FDIR at {fd['rate_hz']:g} Hz, window {fd['window_epochs']} epochs, {fd['far_per_hour']:g} "
+        f"false alarms/h (calibration densities): minimum detectable bias (Pd {fd['pd']:g}) per axis "
+        "x, y, z of each IMU's frame; "
+        "isolability 1 = orthogonal to every other IMU's fault, 0 = indistinguishable"
+    )
+    for sensor, unit in (("gyro", "rad/s"), ("accel", "m/s^2")):
+        s = fd[sensor]
+        print(f"  {sensor}: parity dof {s['dof']}, threshold {s['threshold']:.1f}")
+        for i, name in enumerate(array.names):
+            mdb, iso = np.array(s["mdb"][i]), np.array(s["isolability"][i])
+            print(
+                f"    {name:>6} MDB {np.array2string(mdb, precision=4)} {unit}  isolability "
+                f"{np.array2string(iso, precision=2)}"
+            )
     return 0

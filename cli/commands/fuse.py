@@ -7,10 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
+from vimu.commands.fdir import add_fdir_arguments, fdir_config, format_fdir
 from vimu.core.errors import VimuError
+from vimu.datasets.fault_truth import events_document, write_json
 from vimu.datasets.imu_csv import read_imu_csv, write_imu_csv
 from vimu.datasets.kalibr import read_imu_chain
 from vimu.fusion.array import DEFAULT_RANK_TOL
+from vimu.fusion.fdir import fdir_fusion
 from vimu.fusion.timealign import DEFAULT_MAX_GAP_PERIODS
 from vimu.fusion.virtual import FusionConfig, FusionSummary, virtual_imu
 
@@ -43,6 +46,11 @@ def register(sub) -> None:
         help="remove static biases from a stationary window: 'auto' or start:stop in s from the first sample",
     )
     p.add_argument("--summary", type=Path, default=None, help="also write the summary as JSON here")
+    p.add_argument(
+        "--fdir", action="store_true", help="detect and isolate faulty IMUs and re-fuse without them"
+    )
+    p.add_argument("--events", type=Path, default=None, help="with --fdir: write the FDIR events JSON here")
+    add_fdir_arguments(p)
     p.add_argument("imus", nargs="+", type=Path, metavar="IMU_CSV")
     p.set_defaults(run=run)
 
@@ -118,6 +126,8 @@ def load_streams(paths: list[Path], calib_path: Path):
 
 
 def run(args) -> int:
+    if args.events and not args.fdir:
+        raise VimuError("--events needs --fdir", field="--events")
     streams, calibs = load_streams(args.imus, args.calib)
     t0 = min(int(s.t_ns[0]) for s in streams.values())
     config = FusionConfig(
@@ -128,13 +138,24 @@ def run(args) -> int:
         weighted=args.weighted,
         static_window=_static_window(args.static, t0),
     )
-    result = virtual_imu(streams, calibs, config)
+    fdir = None
+    if args.fdir:
+        fdir = fdir_fusion(streams, calibs, config, fdir_config(args), noise=args.fdir_noise)
+        result = fdir.fusion
+    else:
+        result = virtual_imu(streams, calibs, config)
     if len(result.samples) == 0:
         raise VimuError("no epoch could be fused (do the streams overlap in time?)", field="t")
     write_imu_csv(args.out, result.samples)
     print(format_summary(result.summary))
+    if fdir is not None:
+        print(format_fdir(fdir.summary()))
+        if args.events:
+            write_json(args.events, events_document(fdir.fdir.events))
+            print(f"wrote {len(fdir.fdir.events)} FDIR events to {args.events}")
     print(f"wrote {len(result.samples)} epochs to {args.out}")
     if args.summary:
+        doc = result.summary.to_dict() | ({"fdir": fdir.summary()} if fdir is not None else {})
         args.summary.parent.mkdir(parents=True, exist_ok=True)
-        args.summary.write_text(json.dumps(result.summary.to_dict(), indent=2, default=str))
+        args.summary.write_text(json.dumps(doc, indent=2, default=str))
     return 0

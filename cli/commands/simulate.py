@@ -19,10 +19,12 @@ from tqdm import tqdm
 from vimu.core.constants import GRAVITY_WORLD
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuCalibration
+from vimu.datasets.fault_truth import write_json
 from vimu.datasets.imu_csv import write_imu_csv
 from vimu.datasets.kalibr import read_imu_chain, write_imu_chain
 from vimu.datasets.tum import write_tum
 from vimu.fusion import simulate as sim
+from vimu.fusion.faults import check_fault, inject, parse_fault
 from vimu.fusion.motion import ConstantTwist, Motion, Static, ground_robot, hallway_loop, handheld
 from vimu.fusion.presets import PRESETS, get_preset
 
@@ -91,6 +93,13 @@ def register(sub) -> None:
     p.add_argument("--start-ns", type=int, default=DEFAULT_START_NS, help="first stamp in ns")
     p.add_argument(
         "--truth-rate", type=float, default=200.0, help="ground-truth rate in Hz (> 0, capped at --rate)"
+    )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="inject a fault IMU:KIND:CHANNELS:MAGNITUDE@START[-END] (repeatable; truth in faults.json)",
     )
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.set_defaults(run=run)
@@ -188,6 +197,9 @@ def run(args) -> int:
         calibs = [sim.ideal_intrinsics(c) for c in calibs]
     elif args.intrinsics == "random":
         calibs = sim.randomize_intrinsics(calibs, preset, args.seed)
+    faults = [parse_fault(s) for s in args.fault]
+    for f in faults:  # checked before the (long) simulation
+        check_fault(f, [c.name for c in calibs], dict.fromkeys([c.name for c in calibs], args.duration))
     motion, motion_info = _motion(args, args.start_ns)
     timing = (
         sim.Timing()
@@ -209,6 +221,9 @@ def run(args) -> int:
     )
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
+    if faults:
+        result.imus, truth = inject(result.imus, faults, args.seed)
+        write_json(out / "faults.json", truth)
     for name in tqdm(list(result.imus), desc="write", unit="file"):
         write_imu_csv(out / f"{name}.csv", result.imus[name])
     write_imu_chain(out / "kalibr_imu_chain.yaml", result.calibrations)
@@ -230,6 +245,7 @@ def run(args) -> int:
         },
         "start_ns": args.start_ns,
         "gravity_world_m_s2": GRAVITY_WORLD.tolist(),
+        "faults": args.fault,
         "files": {
             "imus": [f"{n}.csv" for n in result.imus],
             "calibration": "kalibr_imu_chain.yaml",
@@ -249,6 +265,6 @@ def run(args) -> int:
     )
     print(
         f"wrote {', '.join(f'{n}.csv' for n in result.imus)}, kalibr_imu_chain.yaml, gt.txt, "
-        f"simulation.json to {out}"
+        f"simulation.json{', faults.json' if faults else ''} to {out}"
     )
     return 0
