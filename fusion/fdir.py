@@ -30,6 +30,7 @@ Vectorized over epochs (cumulative sums) and chunked: a loop runs per event, nev
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
@@ -74,8 +75,8 @@ class FdirConfig:
     noise_inflation: float = 1.0
     pd: float = 0.99
     adaptive: bool = True
-    robust: bool = True
-    tests: str = "both"
+    robust: bool = False
+    tests: str = "bias"
     require_confirmation: bool = True
 
     def __post_init__(self) -> None:
@@ -142,7 +143,8 @@ def parity_model(array: ImuArray, sensor: str, sigma: np.ndarray) -> ParityModel
     if sensor not in SENSORS:
         raise VimuError(f"unknown sensor {sensor!r}", source="fdir", field="sensor")
     n = len(array)
-    s = np.broadcast_to(np.asarray(sigma, dtype=float).reshape(n, -1), (n, 3)).reshape(-1)
+    sig = np.asarray(sigma, dtype=float)
+    s = np.broadcast_to(sig if sig.ndim == 0 else sig.reshape(n, -1), (n, 3)).reshape(-1)
     if not np.all(np.isfinite(s)) or np.any(s <= 0):
         raise VimuError("noise sigmas must be positive and finite", source="fdir", field="sigma")
     maps = array.maps()
@@ -238,6 +240,14 @@ class Thresholds:
                 )
             out[count == c] = self._cache[c]
         return out
+
+
+@functools.lru_cache(maxsize=256)
+def _thresholds(far_per_hour: float, rate_hz: float, window: int, dof: int, tests: str) -> tuple:
+    far = far_per_hour / 2 if tests == "both" else far_per_hour
+    h = threshold_for_far(far, rate_hz, window, dof) if tests != "bias" else np.inf
+    hb = bias_threshold(far, rate_hz, window, dof) if tests != "chi2" else np.inf
+    return window, dof, h, float(special.gammaincc(window * dof / 2, h / 2)), hb
 
 
 def bias_threshold(far_per_hour: float, rate_hz: float, window: int, dof: int) -> float:
