@@ -181,9 +181,8 @@ def main() -> None:
     for geo in ("magpie", "cube6"):
         array, sg, sa = geometry(geo)
         print(f"\n## {geo}: {len(array)} IMUs, {args.runs} runs per kind, {DURATION:g} s at {RATE:g} Hz")
-        print(
-            "| fault | Pd | Pd ≤ 0.2 s | right IMU | right sensor | median delay s | 95% delay s | false alarms |"
-        )
+        head = "| fault | Pd | Pd ≤ 0.2 s | right IMU | right sensor | median delay s | 95% delay s"
+        print(head + " | false alarms |")
         print("| --- | --- | --- | --- | --- | --- | --- | --- |")
         t_start = time.perf_counter()
         for kind in args.kinds.split(","):
