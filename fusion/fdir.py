@@ -258,14 +258,23 @@ def bias_threshold(far_per_hour: float, rate_hz: float, window: int, dof: int) -
     return float(2 * special.gammainccinv(dof / 2, min(tail, 0.5)))
 
 
-def minimum_detectable_bias(model: ParityModel, thresholds: Thresholds, pd: float = 0.99) -> np.ndarray:
-    """(N, 3) the constant bias per IMU and axis detected with probability ``pd`` by one full window."""
-    D = thresholds.window * thresholds.dof
+def minimum_detectable_bias(
+    model: ParityModel, thresholds: Thresholds, pd: float = 0.99, test: str = "bias"
+) -> np.ndarray:
+    """(N, 3) the constant bias per IMU and axis that one full window detects with probability ``pd``.
+
+    test ``bias``: |Σp|²/L against χ²(dof); ``chi2``: Σ|p|² against χ²(L·dof). A bias b on channel
+    ij adds the non-centrality L·(b/σp_ij)² to either (σp: :meth:`ParityModel.parity_sigma`).
+    """
+    if test == "chi2" or not np.isfinite(thresholds.bias):
+        D, h = thresholds.window * thresholds.dof, thresholds.full
+    else:
+        D, h = thresholds.dof, thresholds.bias
 
     def miss(lam):
-        return stats.ncx2(D, lam).sf(thresholds.full) - pd
+        return stats.ncx2(D, lam).sf(h) - pd
 
-    lam = optimize.brentq(miss, 1e-6, 100.0 * D + 1e4)
+    lam = optimize.brentq(miss, 1e-6, 100.0 * D + 10.0 * h + 1e4)
     return np.sqrt(lam / thresholds.window) * model.parity_sigma()
 
 
@@ -1059,12 +1068,14 @@ def detectability(
         except VimuError as err:
             out[sensor] = {"dof": 0, "note": err.message}
             continue
-        th = Thresholds.make(config.far_per_hour, rate_hz, L, model.dof)
+        th = Thresholds.make(config.far_per_hour, rate_hz, L, model.dof, config.tests)
+        test = "chi2" if config.tests == "chi2" else "bias"
         out[sensor] = {
             "dof": model.dof,
-            "threshold": th.full,
+            "test": test,
+            "threshold": th.full if test == "chi2" else th.bias,
             "parity_sigma": model.parity_sigma().tolist(),
-            "mdb": minimum_detectable_bias(model, th, config.pd).tolist(),
+            "mdb": minimum_detectable_bias(model, th, config.pd, test).tolist(),
             "isolability": model.isolability().tolist(),
         }
     return out

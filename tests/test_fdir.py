@@ -122,7 +122,7 @@ def test_minimum_detectable_bias_is_detected_at_the_stated_probability():
     sg = np.full((5, 3), 5e-4)
     model = fdir.parity_model(array, "gyro", sg)
     th = fdir.Thresholds.make(1.0, RATE, 11, model.dof, "chi2")
-    mdb = fdir.minimum_detectable_bias(model, th, 0.99)
+    mdb = fdir.minimum_detectable_bias(model, th, 0.99, "chi2")
     lam = 11 * (mdb[0, 0] / model.parity_sigma()[0, 0]) ** 2
     rng = np.random.default_rng(3)
     T = rng.noncentral_chisquare(11 * model.dof, lam, 20000)

@@ -118,7 +118,7 @@ def run(args) -> int:
     )
     for sensor, unit in (("gyro", "rad/s"), ("accel", "m/s^2")):
         s = fd[sensor]
-        print(f"  {sensor}: parity dof {s['dof']}, threshold {s['threshold']:.1f}")
+        print(f"  {sensor}: parity dof {s['dof']}, {s['test']} test threshold {s['threshold']:.1f}")
         for i, name in enumerate(array.names):
             mdb, iso = np.array(s["mdb"][i]), np.array(s["isolability"][i])
             print(
