@@ -285,3 +285,32 @@ def test_cli_inject_then_fdir_finds_it(tmp_path, capsys):
     events = json.loads(ev.read_text())
     assert [(e["imu"], e["sensor"], e["kind"]) for e in events] == [("imu4", "gyro", "fault")]
     assert set(events[0]) >= {"t_ns", "imu", "sensor", "kind", "statistic", "threshold"}
+
+
+def test_virtual_source_with_fdir_drops_the_imu_and_switches_noise():
+    from vimu.core.sequence import Sequence
+    from vimu.fusion import simulate as sim
+    from vimu.fusion.motion import ConstantTwist
+    from vimu.vio.imu_source import parse_source
+
+    calibs = [ideal_intrinsics(c) for c in magpie_calibrations(5)]
+    res = sim.simulate_array(
+        ConstantTwist([0.05, 0.0, 0.3], [0.5, 0, 0]), calibs, "mems", 20, 105, seed=4, truth_rate_hz=0
+    )
+    imus, _ = inject(res.imus, [parse_fault("imu2:bias:gz:0.05@12")])
+    seq = Sequence(imus=imus, calibrations=res.calibrations)
+    spec = parse_source({"virtual": {"imus": [f"imu{k}" for k in range(1, 6)], "fdir": True}}, "test")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        src = spec.build(seq, "calibration")
+    events = src.details["fdir"]["events"]
+    assert [(e["imu"], e["sensor"], e["kind"]) for e in events] == [("imu2", "gyro", "fault")]
+    t_event = events[0]["t_ns"]
+    assert 0 < (t_event - int(imus["imu2"].t_ns[0])) * 1e-9 - 12 < 0.5
+    assert len(src.noise_schedule) == 1 and src.noise_schedule[0][0] == t_event
+    # four IMUs instead of five: the gyro density grows by √(5/4), the accelerometer's is unchanged.
+    assert src.noise_schedule[0][1].gyro_white / src.noise.gyro_white == pytest.approx(
+        np.sqrt(5 / 4), rel=0.02
+    )
+    assert src.noise_schedule[0][1].accel_white == pytest.approx(src.noise.accel_white)
+    assert spec.to_config()["virtual"]["fdir"] is True

@@ -235,11 +235,14 @@ class VioBackend:
         R_src_cam: np.ndarray,
         p_src_cam: np.ndarray,
         params: BackendParams | None = None,
+        noise_schedule: list | None = None,
     ) -> None:
         self.params = params or BackendParams()
         self.imu = imu
         self.noise = noise
         self.pim_params = imu_params(noise, self.params)
+        # (t_ns, densities) from t_ns on: the source's noise model after a change (FDIR exclusions).
+        self.pim_schedule = [(int(t), imu_params(n, self.params)) for t, n in (noise_schedule or [])]
         self.noise_used = noise_used(noise, self.params)
         self.imu_rate_hz = float(1e9 / np.median(np.diff(imu.t_ns))) if len(imu) > 1 else 1.0
         K = np.asarray(K, dtype=float)
@@ -355,7 +358,11 @@ class VioBackend:
             raise VimuError(
                 f"no IMU samples between keyframes at {t_prev} and {t_ns} ns", source=self.imu.name, field="t"
             )
-        pim = gtsam.PreintegratedCombinedMeasurements(self.pim_params, bias_prev)
+        params = self.pim_params
+        for t_from, p_from in self.pim_schedule:
+            if t_prev >= t_from:
+                params = p_from
+        pim = gtsam.PreintegratedCombinedMeasurements(params, bias_prev)
         for w, a, d in zip(gyro, accel, dt, strict=True):
             pim.integrateMeasurement(a, w, d)
 

@@ -47,6 +47,7 @@ from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.fusion.allan import allan_from_stamps
 from vimu.fusion.array import CENTROID, DEFAULT_RANK_TOL
 from vimu.fusion.correction import correct, detect_static_window
+from vimu.fusion.fdir import fdir_fusion
 from vimu.fusion.noise_fit import fit_all, imu_noise
 from vimu.fusion.presets import get_preset
 from vimu.fusion.timealign import cleaned, shift_clock
@@ -76,6 +77,8 @@ class ImuSource:
     noise_origin: str
     description: str
     details: dict = field(default_factory=dict)
+    # (t_ns, densities) from t_ns on, after ``noise`` (FDIR re-fusing without an isolated IMU)
+    noise_schedule: list = field(default_factory=list)
 
     def camera_in_source(
         self, R_body_cam: np.ndarray, p_body_cam: np.ndarray
@@ -208,15 +211,22 @@ class VirtualImu(ImuSource):
 
     @classmethod
     def from_sequence(
-        cls, seq: Sequence, names: Seq[str], noise: str = "allan", config: FusionConfig | None = None
+        cls,
+        seq: Sequence,
+        names: Seq[str],
+        noise: str = "allan",
+        config: FusionConfig | None = None,
+        fdir: bool = False,
     ) -> VirtualImu:
         """``config`` sets the fusion (reference, weighting, rank tolerance); default: centroid,
-        equal weights."""
+        equal weights. ``fdir``: detect and isolate faulty IMUs (:mod:`vimu.fusion.fdir`) and
+        re-fuse without them from each detection on; the noise model follows (``noise_schedule``)."""
         kind, preset = parse_noise(noise)
         names = list(names)
         for n in names:
             _calibrated(seq, n)
-        result = virtual_imu(seq.imus, seq.calibrations, config, names=names)
+        fd = fdir_fusion(seq.imus, seq.calibrations, config, names=names) if fdir else None
+        result = fd.fusion if fd is not None else virtual_imu(seq.imus, seq.calibrations, config, names=names)
         array = result.array
         if kind == "preset":
             member = [get_preset(preset).densities()] * len(names)
@@ -237,6 +247,32 @@ class VirtualImu(ImuSource):
             )
         what = f"preset {preset} through the fusion" if kind == "preset" else "calibration through the fusion"
         densities, origin, details = _noise_model(kind, result.samples, predicted, what)
+        schedule = []
+        if fd is not None:
+            details["fdir"] = fd.summary()
+            if predicted is not None:
+                full = {
+                    s: float(np.sqrt(np.diag(array.covariance(np.ones(len(names)), s)).max()))
+                    for s in ("gyro", "accel")
+                }
+                for seg in fd.segments[1:]:
+                    g = array.subset(np.isin(array.names, seg.gyro_imus))
+                    a = array.subset(np.isin(array.names, seg.accel_imus))
+                    # The densities scale as the reduced array's noise gain over the full one's.
+                    rg = float(np.sqrt(np.diag(g.covariance(np.ones(len(g)), "gyro")).max())) / full["gyro"]
+                    ra = float(np.sqrt(np.diag(a.covariance(np.ones(len(a)), "accel")).max())) / full["accel"]
+                    schedule.append(
+                        (
+                            seg.t_ns,
+                            NoiseDensities(
+                                densities.gyro_white * rg,
+                                densities.gyro_walk * rg,
+                                densities.accel_white * ra,
+                                densities.accel_walk * ra,
+                            ),
+                        )
+                    )
+                details["fdir"]["noise_schedule"] = [{"t_ns": t, **n.__dict__} for t, n in schedule]
         summary = result.summary
         details["fusion"] = {
             "imus": names,
@@ -255,8 +291,10 @@ class VirtualImu(ImuSource):
             p_body_src=array.p_body_virtual,
             noise=densities,
             noise_origin=origin,
-            description=f"virtual IMU over {', '.join(names)} (reference {summary.reference})",
+            description=f"virtual IMU over {', '.join(names)} (reference {summary.reference})"
+            + (", FDIR" if fdir else ""),
             details=details,
+            noise_schedule=schedule,
         )
 
 
@@ -416,7 +454,7 @@ def _positive(value: object) -> float:
 @register_source
 @dataclass(frozen=True)
 class VirtualSpec:
-    """``virtual: [NAME, ...]`` or ``virtual: {imus: [...], reference, weighted, rank_tol}``: the
+    """``virtual: [NAME, ...]`` or ``virtual: {imus: [...], reference, weighted, rank_tol, fdir}``: the
     virtual IMU over two or more IMUs, fused as :class:`vimu.fusion.virtual.FusionConfig` says."""
 
     kind: ClassVar[str] = "virtual"
@@ -424,6 +462,7 @@ class VirtualSpec:
     reference: str = CENTROID
     weighted: bool = False
     rank_tol: float = DEFAULT_RANK_TOL
+    fdir: bool = False
 
     @classmethod
     def parse(cls, value: object, source: str) -> VirtualSpec:
@@ -440,7 +479,7 @@ class VirtualSpec:
         except (TypeError, ValueError) as err:
             raise VimuError(str(err), source=source, field="imu_source") from err
         options = {k: v for k, v in value.items() if k != "imus"}
-        checks = {"reference": str, "weighted": _flag, "rank_tol": _positive}
+        checks = {"reference": str, "weighted": _flag, "rank_tol": _positive, "fdir": _flag}
         spec = cls(imus, **_options(cls, options, source, checks))
         if spec.reference not in (CENTROID, *spec.imus):
             raise VimuError(
@@ -465,4 +504,4 @@ class VirtualSpec:
         return {self.kind: {"imus": list(self.imus), **options}}
 
     def build(self, seq: Sequence, noise: str) -> ImuSource:
-        return VirtualImu.from_sequence(seq, self.imus, noise, self.fusion_config())
+        return VirtualImu.from_sequence(seq, self.imus, noise, self.fusion_config(), fdir=self.fdir)

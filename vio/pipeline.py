@@ -144,7 +144,9 @@ def run_vio(
         raise VimuError("fewer than 2 camera frames inside the IMU source's span", source=camera)
     fe = FrontEnd(model, frontend)
     R_src_cam, p_src_cam = source.camera_in_source(model.R_body_cam, model.p_body_cam)
-    be = VioBackend(source.samples, source.noise, fe.K_undistorted.K, R_src_cam, p_src_cam, backend)
+    be = VioBackend(
+        source.samples, source.noise, fe.K_undistorted.K, R_src_cam, p_src_cam, backend, source.noise_schedule
+    )
     t0 = int(cam.t_ns[frames[0]])
     timing = {"image_load": 0.0, "frontend": 0.0, "backend": 0.0, "alignment": 0.0}
     init = initial_state(source.samples, t0, init_window_s, be.params.gravity)
