@@ -31,8 +31,10 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--channel", default="gz")
+    ap.add_argument("--only", default=None, help="run only this configuration (e.g. 'fault, FDIR')")
+    ap.add_argument("--data", type=Path, default=None, help="an already rendered hallway (default OUT/data)")
     args = ap.parse_args()
-    data = args.out / "data"
+    data = args.data or args.out / "data"
     if not (data / "mav0").exists():
         write_synthetic(SynthConfig(preset="hallway", duration_s=args.duration, seed=args.seed), data)
     spec = parse_fault(f"imu2:bias:{args.channel}:0.05@30")
@@ -44,6 +46,8 @@ def main() -> None:
     dirs, seq = [], None
     (args.out / "configs").mkdir(parents=True, exist_ok=True)
     for name, (source, faulty) in runs.items():
+        if args.only and name != args.only:
+            continue
         raw = {
             "name": name,
             "dataset": {"path": str(data.resolve()), "format": "asl", "camera": "cam0"},
