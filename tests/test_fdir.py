@@ -232,7 +232,7 @@ def test_cli_inject_then_fdir_finds_it(tmp_path, capsys):
                 "--motion",
                 "twist",
                 "--fault",
-                "imu4:bias:gz:0.01@12",
+                "imu4:bias:gz:0.01@8",
                 "--out",
                 str(sim),
             ]

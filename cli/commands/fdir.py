@@ -7,118 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vimu.core.errors import VimuError
 from vimu.datasets.fault_truth import events_document, read_fault_truth, write_json
 from vimu.eval.fdir_plot import plot_fdir
-from vimu.fusion.fdir import NOISE_SOURCES, FdirConfig, fdir_fusion, glr_scores, score_events
+from vimu.fusion.fdir import fdir_fusion, glr_scores, score_events
 from vimu.fusion.virtual import FusionConfig
-
-
-def add_fdir_arguments(p) -> None:
-    """Detector options shared by ``vimu fdir`` and ``vimu fuse --fdir``."""
-    d = FdirConfig()
-    p.add_argument(
-        "--far",
-        type=float,
-        default=d.far_per_hour,
-        metavar="PER_HOUR",
-        help=f"target false alarms per hour (default {d.far_per_hour:g})",
-    )
-    p.add_argument(
-        "--window",
-        type=float,
-        default=d.window_s,
-        metavar="S",
-        help=f"statistic window in s (default {d.window_s:g})",
-    )
-    p.add_argument(
-        "--baseline",
-        type=float,
-        default=d.baseline_s,
-        metavar="S",
-        help=f"trailing parity baseline removed (slow biases), s (default {d.baseline_s:g})",
-    )
-    p.add_argument(
-        "--persistence",
-        default=f"{d.persistence[0]}/{d.persistence[1]}",
-        metavar="K/N",
-        help="latch after K of N epochs above the threshold (default %(default)s)",
-    )
-    p.add_argument(
-        "--clear",
-        type=float,
-        default=None,
-        metavar="S",
-        help="clear a fault after S s of consistency (default: faults stay latched)",
-    )
-    p.add_argument(
-        "--fdir-noise",
-        default="residual",
-        choices=NOISE_SOURCES,
-        help="whitening: the fusion's residual noise estimate (default) or Kalibr's densities",
-    )
-    p.add_argument(
-        "--test",
-        default=d.tests,
-        choices=("chi2", "bias", "both"),
-        help="window chi-square, window-mean (bias GLR) test, or both (default %(default)s)",
-    )
-    p.add_argument(
-        "--noise-inflation",
-        type=float,
-        default=d.noise_inflation,
-        help="factor on the whitening sigma (default %(default)s)",
-    )
-
-
-def fdir_config(args) -> FdirConfig:
-    try:
-        k, n = (int(v) for v in args.persistence.split("/"))
-    except ValueError:
-        raise VimuError(f"expected K/N, got {args.persistence!r}", field="--persistence") from None
-    try:
-        return FdirConfig(
-            far_per_hour=args.far,
-            window_s=args.window,
-            baseline_s=args.baseline,
-            persistence=(k, n),
-            clear_s=args.clear,
-            noise_inflation=args.noise_inflation,
-            tests=args.test,
-        )
-    except VimuError as err:
-        raise VimuError(err.message, field=f"--{err.field.replace('_s', '').replace('_', '-')}") from None
-
-
-def format_fdir(summary: dict) -> str:
-    lines = [
-        f"FDIR: window {summary['window_epochs']} epochs at {summary['rate_hz']:.1f} Hz, parity dof "
-        + ", ".join(f"{k} {v}" for k, v in summary["dof"].items())
-        + ", thresholds chi2 "
-        + ", ".join(f"{k} {v:.1f}" for k, v in summary["threshold"].items())
-        + ", mean "
-        + ", ".join(f"{k} {v:.1f}" for k, v in summary["bias_threshold"].items())
-        + f", whitening: {summary['noise_source']}, robust dispersion chi2 "
-        + ", ".join(f"{k} {v:.2f}" for k, v in summary["dispersion"].items())
-        + ", mean "
-        + ", ".join(f"{k} {v:.2f}" for k, v in summary["bias_dispersion"].items()),
-    ]
-    if not summary["events"]:
-        lines.append("no fault detected")
-    for e in summary["events"]:
-        lines.append(
-            f"  {e['kind']} {e['sensor']} {e['imu']} at {e['t_ns']} ns: {e['test']} test "
-            f"{e['statistic']:.1f} > {e['threshold']:.1f}, isolation {e['isolation']}"
-        )
-    if summary["rejected_alarms"]:
-        lines.append(f"  {len(summary['rejected_alarms'])} alarms no single IMU explains (not latched)")
-    for s in summary["segments"]:
-        lines.append(
-            f"  from {s['t_ns']} ns: gyro {'+'.join(s['gyro_imus'])} "
-            f"gain {np.round(s['gain_gyro'], 3).tolist()}, "
-            f"accel {'+'.join(s['accel_imus'])} gain {np.round(s['gain_accel'], 3).tolist()}"
-        )
-    return "\n".join(lines)
+from vimu.members import add_fdir_arguments, fdir_config, format_fdir, load_streams
 
 
 def register(sub) -> None:
@@ -138,8 +31,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from vimu.commands.fuse import load_streams
-
     streams, calibs = load_streams(args.imus, args.calib)
     truth = read_fault_truth(args.truth) if args.truth else None
     config = fdir_config(args)

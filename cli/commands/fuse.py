@@ -7,15 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
-from vimu.commands.fdir import add_fdir_arguments, fdir_config, format_fdir
 from vimu.core.errors import VimuError
 from vimu.datasets.fault_truth import events_document, write_json
-from vimu.datasets.imu_csv import read_imu_csv, write_imu_csv
-from vimu.datasets.kalibr import read_imu_chain
+from vimu.datasets.imu_csv import write_imu_csv
 from vimu.fusion.array import DEFAULT_RANK_TOL
 from vimu.fusion.fdir import fdir_fusion
 from vimu.fusion.timealign import DEFAULT_MAX_GAP_PERIODS
 from vimu.fusion.virtual import FusionConfig, FusionSummary, virtual_imu
+from vimu.members import add_fdir_arguments, fdir_config, format_fdir, load_streams
 
 
 def register(sub) -> None:
@@ -102,26 +101,6 @@ def format_summary(s: FusionSummary) -> str:
             f" ({s.residual_epochs} epochs with all IMUs)"
         )
     return "\n".join(lines)
-
-
-def load_streams(paths: list[Path], calib_path: Path):
-    """Read the CSVs and the chain; every stem must name a calibration entry."""
-    calibs = read_imu_chain(calib_path)
-    if len(paths) < 2:
-        raise VimuError(f"fusion needs at least 2 IMU CSVs, got {len(paths)}", field="IMU_CSV")
-    streams = {}
-    for path in paths:
-        if path.stem not in calibs:
-            raise VimuError(
-                f"no entry '{path.stem}' in {calib_path} (it has {', '.join(calibs)}); "
-                "name each CSV after its Kalibr entry",
-                source=path,
-                field="file stem",
-            )
-        if path.stem in streams:
-            raise VimuError("given twice", source=path)
-        streams[path.stem] = read_imu_csv(path)
-    return streams, calibs
 
 
 def run(args) -> int:
