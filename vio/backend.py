@@ -191,13 +191,14 @@ class VioBackend:
         R_src_cam: np.ndarray,
         p_src_cam: np.ndarray,
         params: BackendParams | None = None,
+        noise_schedule: list[tuple[int, NoiseDensities]] | None = None,
     ) -> None:
         self.params = params or BackendParams()
         self.imu = imu
         self.noise = noise
-        self.pim_params = combined_params(
-            noise, self.params.noise_inflation, self.params.integration_sigma, self.params.gravity
-        )
+        self.pim_params = self._pim_params(noise)
+        # (t_ns, params) from t_ns on: the source's noise model after a change (FDIR exclusions).
+        self.pim_schedule = [(int(t), self._pim_params(n)) for t, n in (noise_schedule or [])]
         self.noise_used = noise_used(noise, self.params.noise_inflation)
         self.imu_rate_hz = float(1e9 / np.median(np.diff(imu.t_ns))) if len(imu) > 1 else 1.0
         K = np.asarray(K, dtype=float)
@@ -232,6 +233,10 @@ class VioBackend:
         self._last_f_mean: np.ndarray | None = None
 
     # -- smoother ---------------------------------------------------------------------------
+
+    def _pim_params(self, noise: NoiseDensities) -> gtsam.PreintegrationCombinedParams:
+        params = self.params
+        return combined_params(noise, params.noise_inflation, params.integration_sigma, params.gravity)
 
     def _new_smoother(self) -> FixedLagSmoother:
         if self.params.smoother == "batch":
@@ -352,7 +357,11 @@ class VioBackend:
             raise VimuError(
                 f"no IMU samples between keyframes at {t_prev} and {t_ns} ns", source=self.imu.name, field="t"
             )
-        pim = integrate(gtsam.PreintegratedCombinedMeasurements(self.pim_params, bias_prev), gyro, accel, dt)
+        params = self.pim_params
+        for t_from, p_from in self.pim_schedule:
+            if t_prev >= t_from:
+                params = p_from
+        pim = integrate(gtsam.PreintegratedCombinedMeasurements(params, bias_prev), gyro, accel, dt)
 
         # 2. Predict the new state and add the IMU factor.
         nav = pim.predict(gtsam.NavState(pose3(prev.R_world_src, prev.p_world_src), prev.v_world), bias_prev)

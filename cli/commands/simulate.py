@@ -16,8 +16,10 @@ import numpy as np
 from vimu.core.constants import GRAVITY_WORLD
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuCalibration
+from vimu.datasets.fault_truth import write_json
 from vimu.datasets.simulation import read_layout_file, write_simulation
 from vimu.fusion import simulate as sim
+from vimu.fusion.faults import check_fault, inject, parse_fault
 from vimu.fusion.motion import ConstantTwist, Motion, Static, ground_robot, hallway_loop, handheld
 from vimu.fusion.presets import PRESETS, get_preset
 
@@ -85,6 +87,13 @@ def register(sub) -> None:
     p.add_argument(
         "--truth-rate", type=float, default=200.0, help="ground-truth rate in Hz (> 0, capped at --rate)"
     )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="inject a fault IMU:KIND:CHANNELS:MAGNITUDE@START[-END] (repeatable; truth in faults.json)",
+    )
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.set_defaults(run=run)
 
@@ -148,6 +157,9 @@ def run(args) -> int:
         calibs = [sim.ideal_intrinsics(c) for c in calibs]
     elif args.intrinsics == "random":
         calibs = sim.randomize_intrinsics(calibs, preset, args.seed)
+    faults = [parse_fault(s) for s in args.fault]
+    for f in faults:  # checked before the (long) simulation
+        check_fault(f, [c.name for c in calibs], dict.fromkeys([c.name for c in calibs], args.duration))
     motion, motion_info = _motion(args, args.start_ns)
     timing = (
         sim.Timing()
@@ -167,6 +179,9 @@ def run(args) -> int:
         truth_rate_hz=args.truth_rate,
         progress=True,
     )
+    truth = None
+    if faults:
+        result.imus, truth = inject(result.imus, faults, args.seed)
     config = {
         "preset": sim.preset_summary(preset),
         "layout": layout_name,
@@ -184,8 +199,11 @@ def run(args) -> int:
         },
         "start_ns": args.start_ns,
         "gravity_world_m_s2": GRAVITY_WORLD.tolist(),
+        "faults": args.fault,
     }
     out = write_simulation(args.out, result, config)
+    if truth is not None:
+        write_json(out / "faults.json", truth)
     n = len(next(iter(result.imus.values())))
     d = preset.densities()
     print(
@@ -198,6 +216,6 @@ def run(args) -> int:
     )
     print(
         f"wrote {', '.join(f'{n}.csv' for n in result.imus)}, kalibr_imu_chain.yaml, gt.txt, "
-        f"simulation.json to {out}"
+        f"simulation.json{', faults.json' if faults else ''} to {out}"
     )
     return 0
