@@ -107,6 +107,10 @@ from vimu.vio.camera import CameraLike, PinholeIntrinsics, Undistorter
 class FrontEndParams:
     """Front-end tuning. Defaults suit 640×480 and EuRoC 752×480 at 20 Hz (~200 features).
 
+    Resolution: frames wider than ``max_width`` px (0: no limit) are tracked and searched on a
+    copy downscaled to that width (``cv2.INTER_AREA``); outputs stay in full-resolution pixels.
+    Every other pixel parameter is in pixels of that tracking image, so a 1280×720 camera with
+    ``max_width = 640`` behaves like a 640×360 one.
     Photometric: ``photometric`` normalization of every frame before tracking and detection,
     ``"affine"`` (global mean/std), ``"clahe"`` or ``"none"``.
     Detection: ``max_features`` alive at most; ``grid_cols × grid_rows`` buckets with at most
@@ -128,6 +132,7 @@ class FrontEndParams:
     """
 
     photometric: str = "affine"
+    max_width: int = 0
     max_features: int = 200
     grid_cols: int = 8
     grid_rows: int = 6
@@ -164,7 +169,7 @@ class FrontEndParams:
             if not getattr(self, name) > 0:
                 raise VimuError(f"must be > 0, got {getattr(self, name)}", source="front end", field=name)
         non_negative = (
-            "min_distance_px border_px detect_min_missing klt_levels ransac_min_points "
+            "max_width min_distance_px border_px detect_min_missing klt_levels ransac_min_points "
             "kf_min_parallax_px kf_min_tracks kf_min_interval_s"
         ).split()
         for name in non_negative:
@@ -309,6 +314,16 @@ class FrontEnd:
         self.width = self.undistorter.width
         self.height = self.undistorter.height
         p = self.params
+        # Tracking image: the frame, or a copy downscaled to max_width (same aspect ratio).
+        if p.max_width and self.width > p.max_width:
+            self.track_size = (p.max_width, max(1, round(self.height * p.max_width / self.width)))
+        else:
+            self.track_size = (self.width, self.height)
+        tw, th = self.track_size
+        self._scaled = self.track_size != (self.width, self.height)
+        # Full-resolution px per tracking px, per axis (x, y); ``scale``: px thresholds' factor.
+        self._s = np.array([self.width / tw, self.height / th])
+        self.scale = float(self.width / tw)
         self._klt_args = {
             "winSize": (p.klt_window, p.klt_window),
             "maxLevel": p.klt_levels,
@@ -318,11 +333,11 @@ class FrontEnd:
                 p.klt_epsilon,
             ),
         }
-        self._cell_w = self.width / p.grid_cols
-        self._cell_h = self.height / p.grid_rows
-        self._border_mask = np.zeros((self.height, self.width), np.uint8)
+        self._cell_w = tw / p.grid_cols
+        self._cell_h = th / p.grid_rows
+        self._border_mask = np.zeros((th, tw), np.uint8)
         b = p.border_px
-        self._border_mask[b : self.height - b, b : self.width - b] = 255
+        self._border_mask[b : th - b, b : tw - b] = 255
         r = int(math.ceil(p.min_distance_px))
         self._track_kernel = np.ones((2 * r + 1, 2 * r + 1), np.uint8) if r > 0 else None
         self._clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
@@ -339,7 +354,7 @@ class FrontEnd:
         """Drop every track (e.g. after a camera outage); ids keep counting up, so none is reused."""
         self._prev_image: np.ndarray | None = None
         self._ids = np.zeros(0, np.int64)
-        self._uv_raw = np.zeros((0, 2), np.float32)
+        self._uv_track = np.zeros((0, 2), np.float32)  # tracking-image px (raw, distorted)
         self._uv = np.zeros((0, 2))
         self._ages = np.zeros(0, np.int64)
         self._kf_ids = np.zeros(0, np.int64)
@@ -370,6 +385,9 @@ class FrontEnd:
         image = self._check_image(t_ns, image)
         R_cur_prev = self._check_rotation(R_cur_prev)
         lap("validate")
+        if self._scaled:
+            image = cv2.resize(image, self.track_size, interpolation=cv2.INTER_AREA)
+        lap("resize")
         image = self._normalize(image)
         lap("normalize")
 
@@ -379,11 +397,13 @@ class FrontEnd:
         lap("track")
 
         self._keep(ok)
-        xy = self.undistorter.normalized(self._uv_raw)
+        xy = self.undistorter.normalized(self._to_full(self._uv_track))
         self._uv = self.undistorter.to_pixels(xy)
         lap("undistort")
 
-        check = verify_two_view(prev_uv[ok], self._uv, self.params)
+        # F and H survive a rescaling of the coordinates: test in tracking px, where the
+        # thresholds are set (a scaled frame's tracks are as noisy as a native one's).
+        check = verify_two_view(prev_uv[ok] / self.scale, self._uv / self.scale, self.params)
         self._keep(check.inliers)
         xy = xy[check.inliers]
         check_kf = self._verify_against_keyframe()
@@ -399,11 +419,11 @@ class FrontEnd:
             new_raw = self._detect(image)
             n_detected = new_raw.shape[0]
             if n_detected:
-                new_xy = self.undistorter.normalized(new_raw)
+                new_xy = self.undistorter.normalized(self._to_full(new_raw))
                 new_ids = np.arange(self._next_id, self._next_id + n_detected, dtype=np.int64)
                 self._next_id += n_detected
                 self._ids = np.concatenate([self._ids, new_ids])
-                self._uv_raw = np.concatenate([self._uv_raw, new_raw.astype(np.float32)])
+                self._uv_track = np.concatenate([self._uv_track, new_raw.astype(np.float32)])
                 xy = np.concatenate([xy, new_xy])
                 self._uv = np.concatenate([self._uv, self.undistorter.to_pixels(new_xy)])
                 self._ages = np.concatenate([self._ages, np.zeros(n_detected, np.int64)])
@@ -423,7 +443,7 @@ class FrontEnd:
             track_ids=self._ids.copy(),
             uv=self._uv.copy(),
             xy=xy,
-            uv_raw=self._uv_raw.astype(np.float64),
+            uv_raw=self._to_full(self._uv_track.astype(np.float64)),
             ages=self._ages.copy(),
             lost_ids=lost_ids,
             is_keyframe=is_kf,
@@ -493,21 +513,32 @@ class FrontEnd:
             raise VimuError("is not a proper rotation matrix", source="front end", field="R_cur_prev")
         return R
 
-    def _rotate_raw(self, uv_raw: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """(n, 2) raw px seen after the camera turns by ``R`` (points at infinity); rays turning
-        behind the camera keep their position (KLT then starts there, as without a prediction)."""
+    def _rotate_track(self, uv_track: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """(n, 2) tracking px seen after the camera turns by ``R`` (points at infinity); rays
+        turning behind the camera keep their position (KLT then starts there, as without a
+        prediction)."""
+        uv_raw = self._to_full(np.asarray(uv_track, dtype=np.float64))
         rays = np.c_[self.undistorter.normalized(uv_raw), np.ones(len(uv_raw))] @ R.T
         ahead = rays[:, 2] > 1e-6
-        out = np.asarray(uv_raw, dtype=np.float64).copy()
+        out = uv_raw.copy()
         out[ahead] = self.undistorter.distort(rays[ahead, :2] / rays[ahead, 2:])
-        return out.astype(np.float32)
+        return self._to_track(out).astype(np.float32)
+
+    def _to_full(self, uv_track: np.ndarray) -> np.ndarray:
+        """(n, 2) tracking-image px → full-resolution raw px (pixel centres: OpenCV's convention,
+        under which ``cv2.resize`` maps the centre of tracking pixel i to (i + 0.5)·s − 0.5)."""
+        return (uv_track + 0.5) * self._s - 0.5 if self._scaled else uv_track
+
+    def _to_track(self, uv_raw: np.ndarray) -> np.ndarray:
+        """(n, 2) full-resolution raw px → tracking-image px; inverse of ``_to_full``."""
+        return (uv_raw + 0.5) / self._s - 0.5 if self._scaled else uv_raw
 
     def _track(self, image: np.ndarray, R_cur_prev: np.ndarray | None) -> np.ndarray:
         """KLT forward + backward from the previous frame; updates ``_uv_raw``; (n,) bool survivors."""
         n = len(self._ids)
         if self._prev_image is None or n == 0:
             return np.zeros(n, dtype=bool)
-        p0 = self._uv_raw.reshape(-1, 1, 2)
+        p0 = self._uv_track.reshape(-1, 1, 2)
         if R_cur_prev is None:
             p1, st1, _ = cv2.calcOpticalFlowPyrLK(self._prev_image, image, p0, None, **self._klt_args)
             # The backward pass starts at p1, not at p0: seeded with the answer, a wrong track
@@ -515,27 +546,26 @@ class FrontEnd:
             p0b, st0, _ = cv2.calcOpticalFlowPyrLK(image, self._prev_image, p1, None, **self._klt_args)
         else:
             flags = cv2.OPTFLOW_USE_INITIAL_FLOW
-            guess = self._rotate_raw(self._uv_raw, R_cur_prev).reshape(-1, 1, 2)
+            guess = self._rotate_track(self._uv_track, R_cur_prev).reshape(-1, 1, 2)
             p1, st1, _ = cv2.calcOpticalFlowPyrLK(
                 self._prev_image, image, p0, guess, flags=flags, **self._klt_args
             )
             # Backward seed: p1 turned back, derived from p1 (not p0), so a wrong p1 stays wrong.
-            back = self._rotate_raw(p1.reshape(-1, 2), R_cur_prev.T).reshape(-1, 1, 2)
+            back = self._rotate_track(p1.reshape(-1, 2), R_cur_prev.T).reshape(-1, 1, 2)
             p0b, st0, _ = cv2.calcOpticalFlowPyrLK(
                 image, self._prev_image, p1, back, flags=flags, **self._klt_args
             )
         p1 = p1.reshape(-1, 2)
-        fb = np.linalg.norm(p0b.reshape(-1, 2) - self._uv_raw, axis=1)
-        inside = (
-            (p1[:, 0] >= 0) & (p1[:, 0] <= self.width - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= self.height - 1)
-        )
+        fb = np.linalg.norm(p0b.reshape(-1, 2) - self._uv_track, axis=1)
+        tw, th = self.track_size
+        inside = (p1[:, 0] >= 0) & (p1[:, 0] <= tw - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= th - 1)
         ok = (st1.ravel() == 1) & (st0.ravel() == 1) & inside & (fb < self.params.fb_threshold_px)
-        self._uv_raw = p1.astype(np.float32)
+        self._uv_track = p1.astype(np.float32)
         return ok
 
     def _keep(self, mask: np.ndarray) -> None:
         self._ids = self._ids[mask]
-        self._uv_raw = self._uv_raw[mask]
+        self._uv_track = self._uv_track[mask]
         self._ages = self._ages[mask]
         self._uv = self._uv[mask]
 
@@ -549,7 +579,7 @@ class FrontEnd:
         if not self.params.verify_against_keyframe or self._kf_t is None or self._kf_t == self._t_prev:
             return GeometryCheck(keep, "none")
         _, i_kf, i_now = np.intersect1d(self._kf_ids, self._ids, assume_unique=True, return_indices=True)
-        check = verify_two_view(self._kf_uv[i_kf], self._uv[i_now], self.params)
+        check = verify_two_view(self._kf_uv[i_kf] / self.scale, self._uv[i_now] / self.scale, self.params)
         keep[i_now[~check.inliers]] = False
         return GeometryCheck(keep, check.model)
 
@@ -575,7 +605,7 @@ class FrontEnd:
         else:
             ratio = 0.0 if len(self._ids) else 1.0
         is_kf = (
-            parallax >= p.kf_min_parallax_px
+            parallax >= p.kf_min_parallax_px * self.scale  # parallax: full-resolution px
             or ratio < p.kf_min_tracked_ratio
             # fewer than kf_min_tracks of the keyframe's tracks left, and some were lost
             or i_kf.size < min(p.kf_min_tracks, self._kf_ids.size)
@@ -584,40 +614,126 @@ class FrontEnd:
         return bool(is_kf), parallax
 
     def _detect(self, image: np.ndarray) -> np.ndarray:
-        """New Shi–Tomasi corners away from existing tracks, bucketed; (m, 2) raw px."""
+        """New Shi–Tomasi corners away from existing tracks, bucketed; (m, 2) tracking px.
+
+        Cells are filled emptiest first (a corner's rank is its cell's track count plus its
+        strength rank inside the cell; ranks below ``max_per_cell`` are taken in ascending order,
+        strongest first among equals). So only cells with fewer tracks than the rank the fill
+        reaches can receive a corner, and only those are searched: cells with fewer than
+        ``level`` tracks, ``level`` = 1, 2, ... until the corners found with rank < ``level``
+        cover the need. That picks nearly what a search of the whole frame would (the corner
+        response is computed on each searched strip plus a margin, so corners near strip edges
+        are scored as in the whole frame; quality floor and spacing are applied over all
+        strips), at the cost of the searched area only.
+        """
         p = self.params
+        need = p.max_features - len(self._ids)
         mask = self._border_mask
         if len(self._ids) and self._track_kernel is not None:
             occupied = np.zeros_like(mask)
-            xi = np.clip(np.rint(self._uv_raw[:, 0]).astype(int), 0, self.width - 1)
-            yi = np.clip(np.rint(self._uv_raw[:, 1]).astype(int), 0, self.height - 1)
+            tw, th = self.track_size
+            xi = np.clip(np.rint(self._uv_track[:, 0]).astype(int), 0, tw - 1)
+            yi = np.clip(np.rint(self._uv_track[:, 1]).astype(int), 0, th - 1)
             occupied[yi, xi] = 255
             mask = np.where(cv2.dilate(occupied, self._track_kernel) > 0, 0, mask).astype(np.uint8)
-        corners = cv2.goodFeaturesToTrack(
-            image,
-            maxCorners=4 * p.max_features,
-            qualityLevel=p.quality_level,
-            minDistance=p.min_distance_px,
-            mask=mask,
-            blockSize=p.block_size,
-        )
-        if corners is None:
-            return np.zeros((0, 2))
-        corners = corners.reshape(-1, 2).astype(np.float64)  # strongest first
         n_cells = p.grid_cols * p.grid_rows
-        cell = self._cell_of(corners)
-        existing = np.bincount(self._cell_of(self._uv_raw), minlength=n_cells)
-        # Rank of each corner within its cell (by strength), counting the cell's existing tracks.
+        existing = np.bincount(self._cell_of(self._uv_track), minlength=n_cells)
+        searched = np.zeros(n_cells, dtype=bool)
+        found: list[tuple[np.ndarray, ...]] = []  # per strip: corners, strength, strip id, near edge
+        for level in range(1, p.max_per_cell + 1):
+            new_cells = ~searched & (existing < level)
+            if new_cells.any():
+                found += self._search_cells(image, mask, new_cells, len(found))
+                searched |= new_cells
+            corners, strength, cell, strip = self._merge(found, existing)
+            rank = self._rank(cell, existing)
+            if np.count_nonzero(rank < level) >= need:
+                break
+        if not corners.shape[0]:
+            return np.zeros((0, 2))
+        allowed = np.flatnonzero(rank < p.max_per_cell)
+        # Round-robin over cells: all first-in-cell corners, then all second ones, each by strength.
+        allowed = allowed[np.lexsort((-strength[allowed], rank[allowed]))]
+        return corners[allowed[:need]]
+
+    def _search_cells(
+        self, image: np.ndarray, mask: np.ndarray, cells: np.ndarray, first_strip: int
+    ) -> list[tuple[np.ndarray, ...]]:
+        """Shi–Tomasi corners in ``cells`` ((n_cells,) bool), one search per horizontal run of
+        them; per run: corners (k, 2) px, strength (k,) (minimum eigenvalue), strip id (k,),
+        near its edge (k,) bool."""
+        p = self.params
+        tw, th = self.track_size
+        margin = p.block_size + 2  # the corner response's support (block + Sobel aperture)
+        grid = cells.reshape(p.grid_rows, p.grid_cols)
+        out = []
+        for row in np.flatnonzero(grid.any(axis=1)):
+            # Runs of consecutive searched cells in this row: [start, stop) column pairs.
+            edges = np.diff(np.r_[0, grid[row].astype(np.int8), 0])
+            for c0, c1 in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+                # ceil: exactly the integer pixels that ``_cell_of`` puts in these cells.
+                x0, x1 = math.ceil(c0 * self._cell_w), math.ceil(c1 * self._cell_w)
+                y0, y1 = math.ceil(row * self._cell_h), math.ceil((row + 1) * self._cell_h)
+                X0, X1 = max(0, x0 - margin), min(tw, x1 + margin)
+                Y0, Y1 = max(0, y0 - margin), min(th, y1 + margin)
+                sub_mask = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
+                sub_mask[y0 - Y0 : y1 - Y0, x0 - X0 : x1 - X0] = mask[y0:y1, x0:x1]
+                if not sub_mask.any():
+                    continue
+                corners, strength = cv2.goodFeaturesToTrackWithQuality(
+                    np.ascontiguousarray(image[Y0:Y1, X0:X1]),
+                    # No cap: a strip's strong cells must not crowd out its weak ones.
+                    maxCorners=0,
+                    qualityLevel=p.quality_level,
+                    minDistance=p.min_distance_px,
+                    mask=sub_mask,
+                    blockSize=p.block_size,
+                )
+                if corners is None or not len(corners):
+                    continue
+                uv = corners.reshape(-1, 2).astype(np.float64) + [X0, Y0]
+                # Only corners this close to the strip's edge can crowd another strip's.
+                edge = np.minimum.reduce([uv[:, 0] - x0, x1 - 1 - uv[:, 0], uv[:, 1] - y0, y1 - 1 - uv[:, 1]])
+                strip = np.full(len(uv), first_strip + len(out))
+                out.append((uv, strength.ravel().astype(np.float64), strip, edge < p.min_distance_px))
+        return out
+
+    def _merge(self, found, existing: np.ndarray):
+        """Corners of all searched strips as one set: (corners, strength, cell, strip).
+
+        The strongest corner over all strips sets the quality floor (``quality_level`` is
+        relative to the frame's best corner, not a strip's); a corner closer than
+        ``min_distance_px`` to a stronger one of another strip is dropped (inside a strip
+        OpenCV already enforces it)."""
+        p = self.params
+        if not found:
+            empty = np.zeros(0, np.int64)
+            return np.zeros((0, 2)), np.zeros(0), empty, empty
+        corners = np.concatenate([f[0] for f in found])
+        strength = np.concatenate([f[1] for f in found])
+        strip = np.concatenate([f[2] for f in found])
+        near = np.concatenate([f[3] for f in found])
+        keep = strength >= p.quality_level * strength.max()
+        if len(found) > 1 and p.min_distance_px > 0 and near.any():
+            order = np.flatnonzero(near)
+            order = order[np.argsort(-strength[order], kind="stable")]
+            c, st = corners[order], strip[order]
+            d2 = np.sum((c[:, None, :] - c[None, :, :]) ** 2, axis=2)
+            close = (d2 < p.min_distance_px**2) & (st[:, None] != st[None, :])
+            # Drop j if a stronger corner i (i < j in this order) of another strip is too close.
+            dropped = np.triu(close, k=1).any(axis=0)
+            keep[order[dropped]] = False
+        corners, strength, strip = corners[keep], strength[keep], strip[keep]
+        return corners, strength, self._cell_of(corners), strip
+
+    def _rank(self, cell: np.ndarray, existing: np.ndarray) -> np.ndarray:
+        """(m,) fill rank of each corner: its cell's track count plus its strength rank in the
+        cell (corners ordered strongest first within each cell by ``_merge``'s caller)."""
         order = np.argsort(cell, kind="stable")
         first = np.searchsorted(cell[order], cell[order], side="left")
         rank = np.empty(cell.size, np.int64)
         rank[order] = np.arange(cell.size) - first
-        rank += existing[cell]
-        allowed = np.flatnonzero(rank < p.max_per_cell)
-        # Round-robin over cells: all first-in-cell corners, then all second ones, each by strength.
-        allowed = allowed[np.lexsort((allowed, rank[allowed]))]
-        need = p.max_features - len(self._ids)
-        return corners[allowed[:need]]
+        return rank + existing[cell]
 
     def _cell_of(self, uv: np.ndarray) -> np.ndarray:
         p = self.params
