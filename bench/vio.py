@@ -1,7 +1,8 @@
 """VIO benchmark on the synthetic hallway: accuracy over seeds, real-time factor, memory, blackout.
 
-    python bench/vio.py --out bench-vio                   # everything below (~20 min on 2 cores)
+    python bench/vio.py --out bench-vio                   # everything below (~30 min on 2 cores)
     python bench/vio.py --only accuracy --seeds 0,1       # a subset
+    python bench/vio.py --only resolution                 # 640×480 against 1280×720 (a few min)
 
 - accuracy: for each seed, VIO with imu3 alone and with the 5-IMU virtual IMU on the same
   images; SE(3)-aligned ATE (``vimu.eval``) side by side, and which is lower.
@@ -9,6 +10,12 @@
   rendering), with the per-module seconds (target ≥ 2× on 2 cores).
 - memory: peak RSS of a 60 s and a 300 s run, each in its own subprocess (target within 20%).
 - blackout: the camera blacked out for 2 s mid-run; ATE against the clean run (target ≤ 2×).
+- resolution: the same hallway drive as JPEG files at 640×480 and at 1280×720 (rendered once
+  into ``--frames-cache``, then decoded by the ASL reader's loader as on a recording), VIO with
+  the virtual IMU side by side: real-time factor over wall time including waiting for decoded
+  images, over CPU time (all threads; steadier on a shared machine), the front end's ms/frame
+  and ATE; 1280×720 with the default ``frontend.max_width`` and with full-resolution tracking
+  (``max_width=0``). Target at 1280×720: ≥ 3× real time on 2 cores.
 
 Prints tables and writes ``OUT/bench_vio.json``.
 """
@@ -16,7 +23,9 @@ Prints tables and writes ``OUT/bench_vio.json``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -31,6 +40,9 @@ from vimu.eval.trajectory import to_evo
 from vimu.vio.config import resolve
 from vimu.vio.imu_source import SingleImu, VirtualImu
 from vimu.vio.pipeline import run_vio as _run_vio
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from jpeg_hallway import DEFAULT_CACHE, jpeg_sequence  # noqa: E402
 
 IMUS = ["imu1", "imu2", "imu3", "imu4", "imu5"]
 SINGLE = "imu3"
@@ -109,6 +121,52 @@ def blackout(duration: float, seed: int = 0, length_s: float = 2.0) -> dict:
     }
 
 
+def resolution(duration: float, seed: int, cache: Path, repeats: int) -> list[dict]:
+    """VIO (virtual IMU) on JPEG frames at 640×480 and 1280×720, alternating, ``repeats`` times."""
+    seqs = {res: jpeg_sequence(seed, duration, res, cache) for res in ("640x480", "1280x720")}
+    default = DEFAULTS.frontend
+    cases = [
+        ("640x480", "640x480", default),
+        ("1280x720", "1280x720", default),
+        ("1280x720 max_width=0", "1280x720", dataclasses.replace(default, max_width=0)),
+    ]
+    rows = []
+    for rep in range(repeats):
+        for label, res, params in cases:
+            seq = seqs[res]
+            src = VirtualImu.from_sequence(seq, IMUS, "calibration")
+            cpu = time.process_time()
+            out = run_vio(seq, src, progress=False, frontend=params)
+            cpu = time.process_time() - cpu
+            t = out.timing
+            n = t["frames"]
+            rows.append(
+                {
+                    "case": label,
+                    "repeat": rep,
+                    "max_width": params.max_width,
+                    "rtf_wall": t["realtime_factor_total"],
+                    "rtf_vio": t["realtime_factor_vio"],
+                    "rtf_cpu": t["sequence_s"] / cpu,
+                    "frontend_ms": t["frontend"] / n * 1e3,
+                    "backend_ms": t["backend"] / n * 1e3,
+                    "wait_ms": t["image_load"] / n * 1e3,
+                    "decode_ms": t["image_decode"] / n * 1e3,
+                    "keyframes": t["keyframes"],
+                    "ate_m": ate(seq, out, label)[0],
+                    "imu_only_keyframes": out.stats["imu_only_keyframes"],
+                    "timing": t,
+                }
+            )
+            r = rows[-1]
+            print(
+                f"{label:22s} rtf wall {r['rtf_wall']:5.2f} cpu {r['rtf_cpu']:5.2f}  front end "
+                f"{r['frontend_ms']:5.1f} ms/frame  ATE {r['ate_m']:.3f} m",
+                flush=True,
+            )
+    return rows
+
+
 def child(duration: float) -> None:
     """One VIO run; print its peak RSS (run in a fresh process by ``memory``)."""
     seq = synthesize(SynthConfig(duration_s=duration, seed=0)).sequence
@@ -145,14 +203,40 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--seeds", default="0,1,2,3,4")
     ap.add_argument("--memory-durations", default="60,300")
-    ap.add_argument("--only", choices=["accuracy", "realtime", "memory", "blackout"], action="append")
+    ap.add_argument(
+        "--only", choices=["accuracy", "realtime", "memory", "blackout", "resolution"], action="append"
+    )
+    ap.add_argument("--resolution-duration", type=float, default=30.0, help="s of hallway (resolution)")
+    ap.add_argument("--resolution-repeats", type=int, default=1, help="turns over the cases (resolution)")
+    ap.add_argument("--frames-cache", type=Path, default=DEFAULT_CACHE, help="rendered JPEG frames")
     ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
         child(args.child)
         return 0
-    parts = args.only or ["realtime", "blackout", "accuracy", "memory"]
-    report: dict = {}
+    parts = args.only or ["realtime", "resolution", "blackout", "accuracy", "memory"]
+    report: dict = {"load_average": os.getloadavg(), "cpus": os.cpu_count()}
+    print(f"load average {report['load_average'][0]:.1f} on {report['cpus']} CPUs", flush=True)
+    if "resolution" in parts:
+        rows = report["resolution"] = resolution(
+            args.resolution_duration, 0, args.frames_cache, args.resolution_repeats
+        )
+        print(
+            f"\nresolution, {args.resolution_duration:g} s hallway, virtual IMU, JPEG frames "
+            "(real-time factor = sequence s / processing s; target at 1280x720 >= 3):"
+        )
+        print(
+            f"{'case':22s} {'max_width':>9} {'rtf wall':>9} {'rtf cpu':>8} {'front end':>10} "
+            f"{'back end':>9} {'wait':>6} {'decode':>7} {'kf':>4} {'ATE m':>7}"
+        )
+        for r in rows:
+            print(
+                f"{r['case']:22s} {r['max_width']:9d} {r['rtf_wall']:9.2f} {r['rtf_cpu']:8.2f} "
+                f"{r['frontend_ms']:10.1f} {r['backend_ms']:9.1f} {r['wait_ms']:6.1f} "
+                f"{r['decode_ms']:7.1f} {r['keyframes']:4d} {r['ate_m']:7.3f}"
+            )
+        print("(front end, back end, wait = main thread ms/frame; decode = the prefetch thread's)")
+        report["load_average_after_resolution"] = os.getloadavg()
     if "realtime" in parts:
         report["realtime"] = realtime(args.duration)
         print("\nreal-time factor (sequence s / processing s; target >= 2):")

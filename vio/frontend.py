@@ -108,9 +108,9 @@ class FrontEndParams:
     """Front-end tuning. Defaults suit 640×480 and EuRoC 752×480 at 20 Hz (~200 features).
 
     Resolution: frames wider than ``max_width`` px (0: no limit) are tracked and searched on a
-    copy downscaled to that width (``cv2.INTER_AREA``); outputs stay in full-resolution pixels.
-    Every other pixel parameter is in pixels of that tracking image, so a 1280×720 camera with
-    ``max_width = 640`` behaves like a 640×360 one.
+    copy downscaled by the smallest integer factor that makes it at most that wide
+    (``cv2.INTER_AREA``); outputs stay in full-resolution pixels. Every other pixel parameter is
+    in pixels of that tracking image, so a 1280×720 camera behaves like a 640×360 one.
     Photometric: ``photometric`` normalization of every frame before tracking and detection,
     ``"affine"`` (global mean/std), ``"clahe"`` or ``"none"``.
     Detection: ``max_features`` alive at most; ``grid_cols × grid_rows`` buckets with at most
@@ -132,7 +132,7 @@ class FrontEndParams:
     """
 
     photometric: str = "affine"
-    max_width: int = 0
+    max_width: int = 960
     max_features: int = 200
     grid_cols: int = 8
     grid_rows: int = 6
@@ -314,11 +314,11 @@ class FrontEnd:
         self.width = self.undistorter.width
         self.height = self.undistorter.height
         p = self.params
-        # Tracking image: the frame, or a copy downscaled to max_width (same aspect ratio).
-        if p.max_width and self.width > p.max_width:
-            self.track_size = (p.max_width, max(1, round(self.height * p.max_width / self.width)))
-        else:
-            self.track_size = (self.width, self.height)
+        # Tracking image: the frame, or a copy downscaled by the smallest integer factor that
+        # brings it to max_width or less (INTER_AREA: a box filter, fast for integer factors;
+        # a 1.6× one measured 20× slower than 2×).
+        factor = -(-self.width // p.max_width) if p.max_width else 1
+        self.track_size = (self.width // factor, self.height // factor)
         tw, th = self.track_size
         self._scaled = self.track_size != (self.width, self.height)
         # Full-resolution px per tracking px, per axis (x, y); ``scale``: px thresholds' factor.
@@ -616,18 +616,11 @@ class FrontEnd:
     def _detect(self, image: np.ndarray) -> np.ndarray:
         """New Shi–Tomasi corners away from existing tracks, bucketed; (m, 2) tracking px.
 
-        Cells are filled emptiest first (a corner's rank is its cell's track count plus its
-        strength rank inside the cell; ranks below ``max_per_cell`` are taken in ascending order,
-        strongest first among equals). So only cells with fewer tracks than the rank the fill
-        reaches can receive a corner, and only those are searched: cells with fewer than
-        ``level`` tracks, ``level`` = 1, 2, ... until the corners found with rank < ``level``
-        cover the need. That picks nearly what a search of the whole frame would (the corner
-        response is computed on each searched strip plus a margin, so corners near strip edges
-        are scored as in the whole frame; quality floor and spacing are applied over all
-        strips), at the cost of the searched area only.
-        """
+        One search over the whole tracking image: searching only the cells the fill can reach
+        (strips of under-filled cells plus a margin) measured slower, 9.6 against 5.2 ms/frame
+        at 640×480 (docs/frontend.md), because most cells are under-filled when detection runs
+        and each strip is a call of its own."""
         p = self.params
-        need = p.max_features - len(self._ids)
         mask = self._border_mask
         if len(self._ids) and self._track_kernel is not None:
             occupied = np.zeros_like(mask)
@@ -636,104 +629,31 @@ class FrontEnd:
             yi = np.clip(np.rint(self._uv_track[:, 1]).astype(int), 0, th - 1)
             occupied[yi, xi] = 255
             mask = np.where(cv2.dilate(occupied, self._track_kernel) > 0, 0, mask).astype(np.uint8)
-        n_cells = p.grid_cols * p.grid_rows
-        existing = np.bincount(self._cell_of(self._uv_track), minlength=n_cells)
-        searched = np.zeros(n_cells, dtype=bool)
-        found: list[tuple[np.ndarray, ...]] = []  # per strip: corners, strength, strip id, near edge
-        for level in range(1, p.max_per_cell + 1):
-            new_cells = ~searched & (existing < level)
-            if new_cells.any():
-                found += self._search_cells(image, mask, new_cells, len(found))
-                searched |= new_cells
-            corners, strength, cell, strip = self._merge(found, existing)
-            rank = self._rank(cell, existing)
-            if np.count_nonzero(rank < level) >= need:
-                break
-        if not corners.shape[0]:
+        corners = cv2.goodFeaturesToTrack(
+            image,
+            maxCorners=4 * p.max_features,
+            qualityLevel=p.quality_level,
+            minDistance=p.min_distance_px,
+            mask=mask,
+            blockSize=p.block_size,
+        )
+        if corners is None:
             return np.zeros((0, 2))
-        allowed = np.flatnonzero(rank < p.max_per_cell)
-        # Round-robin over cells: all first-in-cell corners, then all second ones, each by strength.
-        allowed = allowed[np.lexsort((-strength[allowed], rank[allowed]))]
-        return corners[allowed[:need]]
-
-    def _search_cells(
-        self, image: np.ndarray, mask: np.ndarray, cells: np.ndarray, first_strip: int
-    ) -> list[tuple[np.ndarray, ...]]:
-        """Shi–Tomasi corners in ``cells`` ((n_cells,) bool), one search per horizontal run of
-        them; per run: corners (k, 2) px, strength (k,) (minimum eigenvalue), strip id (k,),
-        near its edge (k,) bool."""
-        p = self.params
-        tw, th = self.track_size
-        margin = p.block_size + 2  # the corner response's support (block + Sobel aperture)
-        grid = cells.reshape(p.grid_rows, p.grid_cols)
-        out = []
-        for row in np.flatnonzero(grid.any(axis=1)):
-            # Runs of consecutive searched cells in this row: [start, stop) column pairs.
-            edges = np.diff(np.r_[0, grid[row].astype(np.int8), 0])
-            for c0, c1 in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
-                # ceil: exactly the integer pixels that ``_cell_of`` puts in these cells.
-                x0, x1 = math.ceil(c0 * self._cell_w), math.ceil(c1 * self._cell_w)
-                y0, y1 = math.ceil(row * self._cell_h), math.ceil((row + 1) * self._cell_h)
-                X0, X1 = max(0, x0 - margin), min(tw, x1 + margin)
-                Y0, Y1 = max(0, y0 - margin), min(th, y1 + margin)
-                sub_mask = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
-                sub_mask[y0 - Y0 : y1 - Y0, x0 - X0 : x1 - X0] = mask[y0:y1, x0:x1]
-                if not sub_mask.any():
-                    continue
-                corners, strength = cv2.goodFeaturesToTrackWithQuality(
-                    np.ascontiguousarray(image[Y0:Y1, X0:X1]),
-                    # No cap: a strip's strong cells must not crowd out its weak ones.
-                    maxCorners=0,
-                    qualityLevel=p.quality_level,
-                    minDistance=p.min_distance_px,
-                    mask=sub_mask,
-                    blockSize=p.block_size,
-                )
-                if corners is None or not len(corners):
-                    continue
-                uv = corners.reshape(-1, 2).astype(np.float64) + [X0, Y0]
-                # Only corners this close to the strip's edge can crowd another strip's.
-                edge = np.minimum.reduce([uv[:, 0] - x0, x1 - 1 - uv[:, 0], uv[:, 1] - y0, y1 - 1 - uv[:, 1]])
-                strip = np.full(len(uv), first_strip + len(out))
-                out.append((uv, strength.ravel().astype(np.float64), strip, edge < p.min_distance_px))
-        return out
-
-    def _merge(self, found, existing: np.ndarray):
-        """Corners of all searched strips as one set: (corners, strength, cell, strip).
-
-        The strongest corner over all strips sets the quality floor (``quality_level`` is
-        relative to the frame's best corner, not a strip's); a corner closer than
-        ``min_distance_px`` to a stronger one of another strip is dropped (inside a strip
-        OpenCV already enforces it)."""
-        p = self.params
-        if not found:
-            empty = np.zeros(0, np.int64)
-            return np.zeros((0, 2)), np.zeros(0), empty, empty
-        corners = np.concatenate([f[0] for f in found])
-        strength = np.concatenate([f[1] for f in found])
-        strip = np.concatenate([f[2] for f in found])
-        near = np.concatenate([f[3] for f in found])
-        keep = strength >= p.quality_level * strength.max()
-        if len(found) > 1 and p.min_distance_px > 0 and near.any():
-            order = np.flatnonzero(near)
-            order = order[np.argsort(-strength[order], kind="stable")]
-            c, st = corners[order], strip[order]
-            d2 = np.sum((c[:, None, :] - c[None, :, :]) ** 2, axis=2)
-            close = (d2 < p.min_distance_px**2) & (st[:, None] != st[None, :])
-            # Drop j if a stronger corner i (i < j in this order) of another strip is too close.
-            dropped = np.triu(close, k=1).any(axis=0)
-            keep[order[dropped]] = False
-        corners, strength, strip = corners[keep], strength[keep], strip[keep]
-        return corners, strength, self._cell_of(corners), strip
-
-    def _rank(self, cell: np.ndarray, existing: np.ndarray) -> np.ndarray:
-        """(m,) fill rank of each corner: its cell's track count plus its strength rank in the
-        cell (corners ordered strongest first within each cell by ``_merge``'s caller)."""
+        corners = corners.reshape(-1, 2).astype(np.float64)  # strongest first
+        n_cells = p.grid_cols * p.grid_rows
+        cell = self._cell_of(corners)
+        existing = np.bincount(self._cell_of(self._uv_track), minlength=n_cells)
+        # Rank of each corner within its cell (by strength), counting the cell's existing tracks.
         order = np.argsort(cell, kind="stable")
         first = np.searchsorted(cell[order], cell[order], side="left")
         rank = np.empty(cell.size, np.int64)
         rank[order] = np.arange(cell.size) - first
-        return rank + existing[cell]
+        rank += existing[cell]
+        allowed = np.flatnonzero(rank < p.max_per_cell)
+        # Round-robin over cells: all first-in-cell corners, then all second ones, each by strength.
+        allowed = allowed[np.lexsort((allowed, rank[allowed]))]
+        need = p.max_features - len(self._ids)
+        return corners[allowed[:need]]
 
     def _cell_of(self, uv: np.ndarray) -> np.ndarray:
         p = self.params

@@ -35,6 +35,7 @@ from vimu.vio.backend import BackendParams, InitialPrior, KeyframeState, VioBack
 from vimu.vio.deadreckon import InitialState, dead_reckon, initial_state
 from vimu.vio.frontend import FrameObservations, FrontEnd, FrontEndParams
 from vimu.vio.imu_source import ImuSource
+from vimu.vio.prefetch import prefetch
 from vimu.vio.vialign import AlignmentFailed, AlignmentParams, align
 
 
@@ -66,10 +67,26 @@ def _trajectory(states: list[KeyframeState], frame: str) -> PoseTrajectory:
     return PoseTrajectory(t, p, q, "world", frame)
 
 
-def _process(fe: FrontEnd, cam, i: int, image_filter, timing: dict) -> FrameObservations:
-    """Load frame ``i`` of ``cam`` (filtered) and run the front end on it; adds to ``timing``."""
+def _frames(cam, frames: np.ndarray, timing: dict):
+    """(index, image) for ``frames`` of ``cam``, decoded a few frames ahead on a second thread
+    (``vimu.vio.prefetch``); ``timing``: the main thread's wait and the decoder's own seconds."""
+    stream = prefetch(cam.image, frames, source=cam.name)
+    try:
+        while True:
+            tic = time.perf_counter()
+            item = next(stream, None)
+            timing["image_load"] += time.perf_counter() - tic
+            if item is None:
+                return
+            timing["image_decode"] += item[2]
+            yield item[0], item[1]
+    finally:
+        stream.close()
+
+
+def _process(fe: FrontEnd, cam, i: int, image: np.ndarray, image_filter, timing: dict) -> FrameObservations:
+    """Run the front end on frame ``i`` of ``cam`` (``image``, filtered); adds to ``timing``."""
     tic = time.perf_counter()
-    image = cam.image(int(i))
     if image_filter is not None:
         image = image_filter(int(i), image)
     toc = time.perf_counter()
@@ -81,7 +98,7 @@ def _process(fe: FrontEnd, cam, i: int, image_filter, timing: dict) -> FrameObse
 
 def _track(fe: FrontEnd, cam, frames: np.ndarray, image_filter, timing: dict) -> list[FrameObservations]:
     """Run the front end over ``frames`` (indices into ``cam``)."""
-    return [_process(fe, cam, i, image_filter, timing) for i in frames]
+    return [_process(fe, cam, i, image, image_filter, timing) for i, image in _frames(cam, frames, timing)]
 
 
 def _flow(window: list[FrameObservations]) -> float | None:
@@ -146,7 +163,7 @@ def run_vio(
     R_src_cam, p_src_cam = source.camera_in_source(model.R_body_cam, model.p_body_cam)
     be = VioBackend(source.samples, source.noise, fe.K_undistorted.K, R_src_cam, p_src_cam, backend)
     t0 = int(cam.t_ns[frames[0]])
-    timing = {"image_load": 0.0, "frontend": 0.0, "backend": 0.0, "alignment": 0.0}
+    timing = {"image_load": 0.0, "image_decode": 0.0, "frontend": 0.0, "backend": 0.0, "alignment": 0.0}
     init = initial_state(source.samples, t0, init_window_s, be.params.gravity)
     # At constant velocity the IMU is as quiet as at rest: the images of the window decide.
     pre = np.flatnonzero((cam.t_ns >= t0 - int(init_window_s * 1e9)) & (cam.t_ns < t0))
@@ -209,8 +226,11 @@ def run_vio(
     last_kf = t0
     wall = time.perf_counter()
     # The first frame went through the front end with the initialization window: tracks start there.
-    for i in tqdm(frames[1:], desc=f"vio {source.name}", unit="frame", disable=not progress):
-        obs = _process(fe, cam, i, image_filter, timing)
+    images = _frames(cam, frames[1:], timing)
+    for i, image in tqdm(
+        images, desc=f"vio {source.name}", unit="frame", total=frames.size - 1, disable=not progress
+    ):
+        obs = _process(fe, cam, i, image, image_filter, timing)
         tac = time.perf_counter()
         t = int(cam.t_ns[i])
         if obs.is_keyframe or (t - last_kf) >= max_keyframe_interval_s * 1e9:
@@ -230,7 +250,8 @@ def run_vio(
             "keyframes": be.stats["keyframes"],
             "realtime_factor_vio": duration / processing if processing > 0 else None,
             "realtime_factor_total": duration / total if total > 0 else None,
-            "note": "realtime_factor_vio = sequence_s / (frontend + backend); _total adds image loading",
+            "note": "realtime_factor_vio = sequence_s / (frontend + backend); _total adds waiting for "
+            "images (image_load; decoded ahead on a second thread, image_decode s of it)",
         }
     )
     stats = dict(be.stats)
