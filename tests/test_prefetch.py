@@ -1,0 +1,73 @@
+"""Frames decoded ahead on a thread: order, bounded look-ahead, errors, early stop."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from vimu.core.errors import VimuError
+from vimu.datasets.euroc import PngFolderLoader
+from vimu.vio.prefetch import prefetch
+
+
+def test_frames_come_in_the_order_asked_with_bounded_look_ahead():
+    rng = np.random.default_rng(0)
+    delays = rng.uniform(0, 0.004, 40)  # uneven decode times
+    loaded: list[int] = []
+
+    def load(i: int) -> np.ndarray:
+        time.sleep(delays[i])
+        loaded.append(i)
+        return np.full((2, 2), i, np.uint8)
+
+    order = [5, 3, 9, 0, *range(10, 40)]
+    seen = []
+    for i, image, seconds in prefetch(load, order, depth=3):
+        # Decoded but not consumed: the frame in hand, the queue (depth), one waiting to enter.
+        assert len(loaded) - len(seen) <= 1 + 3 + 1
+        assert int(image[0, 0]) == i and seconds >= 0
+        seen.append(i)
+        time.sleep(0.002)
+    assert seen == order and loaded == order
+
+
+def test_decode_error_names_the_file_after_the_frames_before_it(tmp_path):
+    paths = []
+    for k in range(4):
+        path = tmp_path / f"{k}.jpg"
+        cv2.imwrite(str(path), np.full((48, 64), 40 * k, np.uint8))
+        paths.append(path)
+    paths[2].write_bytes(b"\xff\xd8 not a jpeg")
+    got = []
+    with pytest.raises(VimuError) as bad:
+        for i, image, _ in prefetch(PngFolderLoader(paths), range(4)):
+            got.append((i, image.shape))
+    assert got == [(0, (48, 64)), (1, (48, 64))]
+    assert "2.jpg" in str(bad.value) and "cannot decode" in str(bad.value)
+
+
+def test_other_loader_errors_become_a_vimu_error_naming_the_frame():
+    def load(i: int) -> np.ndarray:
+        if i == 1:
+            raise OSError("disk gone")
+        return np.zeros((2, 2), np.uint8)
+
+    with pytest.raises(VimuError) as bad:
+        list(prefetch(load, range(3), source="cam0"))
+    assert "frame 1" in str(bad.value) and "disk gone" in str(bad.value) and "cam0" in str(bad.value)
+
+
+def test_stopping_early_ends_the_thread():
+    before = threading.active_count()
+    stream = prefetch(lambda i: np.zeros((2, 2), np.uint8), range(10_000), depth=2)
+    for i, _, _ in stream:
+        if i == 3:
+            break
+    stream.close()
+    assert threading.active_count() == before
+    with pytest.raises(VimuError):
+        list(prefetch(lambda i: None, range(2), depth=0))
