@@ -1,16 +1,26 @@
-"""Front-end speed: per-stage ms/frame on real EuRoC frames and a rendered 640×480 pan, and the
-RANSAC back-ends the front end could use, timed side by side on the same correspondences.
+"""Front-end speed: per-stage ms/frame on real EuRoC frames, a rendered 640×480 pan and the
+rendered hallway as JPEG files at 640×480 and 1280×720 (decoding included), and the RANSAC
+back-ends the front end could use, timed side by side on the same correspondences.
 
     python bench/frontend.py [--euroc ../shared/data/euroc_v101_micro] [--out DIR]
+    python bench/frontend.py --only hallway          # the resolution comparison alone
 
-Prints tables and, with ``--out``, writes ``frontend_bench.json``. Target: < 15 ms/frame at
-640×480 with ~200 features.
+The hallway rows decode each JPEG (``cv2.imread``, the ASL reader's loader) in the timed loop,
+on the main thread: ``decode`` is that cost, ``+decode`` the front end plus it (``vimu run``
+decodes on a second thread instead, see bench/vio.py). 1280×720 runs with the default
+``max_width`` (tracking at 640×360) and at full resolution (``max_width=0``).
+
+Prints tables and, with ``--out``, writes ``frontend_bench.json``. Targets: < 15 ms/frame at
+640×480 with ~200 features; 1280×720 no slower than 640×480.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import os
+import sys
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -23,9 +33,12 @@ from tqdm import tqdm
 
 from vimu.vio.frontend import FrontEnd, FrontEndParams
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from jpeg_hallway import DEFAULT_CACHE, jpeg_sequence  # noqa: E402
+
 DEFAULT_EUROC = Path(__file__).resolve().parents[2] / "shared" / "data" / "euroc_v101_micro"
-STAGES = ("normalize", "track", "undistort", "ransac", "detect", "keyframe", "total")
-COLUMNS = (*STAGES, "total_p95", "cpu_ms")
+STAGES = ("resize", "normalize", "track", "undistort", "ransac", "detect", "keyframe", "total")
+COLUMNS = (*STAGES, "total_p95", "cpu_ms", "decode", "+decode")
 
 
 def euroc_frames(root: Path):
@@ -58,19 +71,45 @@ def pan_frames(n: int = 100):
     return cam, frames
 
 
-def run_frontend(name: str, cam, frames) -> dict:
-    fe = FrontEnd(cam, FrontEndParams())
+def run_frontend(name: str, cam, frames, params: FrontEndParams | None = None) -> dict:
+    """frames: (t_ns, image) pairs, or (t_ns, loader) with ``loader()`` decoding the image
+    inside the timed loop."""
+    fe = FrontEnd(cam, params or FrontEndParams())
+    decode, obs = [], []
     cpu0 = time.process_time()
-    obs = [fe.process(t, img) for t, img in tqdm(frames, desc=name, leave=False)]
+    for t, img in tqdm(frames, desc=name, leave=False, disable=None):  # no bar when piped
+        if callable(img):
+            tic = time.perf_counter()
+            img = img()
+            decode.append((time.perf_counter() - tic) * 1e3)
+        obs.append(fe.process(t, img))
     cpu_ms = (time.process_time() - cpu0) / len(frames) * 1e3
     rows = obs[1:]  # the first frame only detects
     out = {s: float(np.mean([o.timing[s] for o in rows])) for s in STAGES}
+    out["decode"] = float(np.mean(decode)) if decode else 0.0
+    out["+decode"] = out["total"] + out["decode"]
+    out["track_size"] = list(fe.track_size)
     # CPU time (all threads) per frame: less sensitive than wall time to other jobs on the machine.
     out["cpu_ms"] = cpu_ms
     out["total_p95"] = float(np.percentile([o.timing["total"] for o in rows], 95))
     out["features_mean"] = float(np.mean([len(o) for o in rows]))
     out["inliers_min"] = int(min(o.n_inliers for o in rows))
     out["keyframes"] = int(sum(o.is_keyframe for o in obs))
+    return out
+
+
+def hallway(cache: Path, duration: float = 10.0) -> dict:
+    """The hallway (seed 0) as JPEGs: 640×480, 1280×720 (default max_width), 1280×720 full res."""
+    out = {}
+    default = FrontEndParams()
+    for name, res, params in (
+        ("hallway 640x480", "640x480", default),
+        ("hallway 1280x720", "1280x720", default),
+        ("hallway 720p mw=0", "1280x720", dataclasses.replace(default, max_width=0)),
+    ):
+        cam = jpeg_sequence(0, duration, res, cache).cameras["cam0"]
+        frames = [(int(t), lambda i=i, cam=cam: cam.image(i)) for i, t in enumerate(cam.t_ns)]
+        out[name] = run_frontend(name, cam.model, frames, params)
     return out
 
 
@@ -118,16 +157,28 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--euroc", type=Path, default=DEFAULT_EUROC)
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--only", choices=["hallway"], help="only the hallway resolution comparison")
+    ap.add_argument("--frames-cache", type=Path, default=DEFAULT_CACHE, help="rendered JPEG frames")
     args = ap.parse_args()
-    results = {"opencv_threads": cv2.getNumThreads(), "frontend": {}}
-    results["frontend"]["pan 640x480"] = run_frontend("pan 640x480", *pan_frames())
-    if (args.euroc / "mav0" / "cam0").exists():
-        results["frontend"]["EuRoC 752x480"] = run_frontend("EuRoC 752x480", *euroc_frames(args.euroc))
-    print(f"front end, ms/frame (mean; OpenCV threads: {results['opencv_threads']})")
-    print(f"{'sequence':16s}" + "".join(f"{s:>10s}" for s in COLUMNS) + "  features  kf")
+    results = {"opencv_threads": cv2.getNumThreads(), "load_average": os.getloadavg(), "frontend": {}}
+    if args.only is None:
+        results["frontend"]["pan 640x480"] = run_frontend("pan 640x480", *pan_frames())
+        if (args.euroc / "mav0" / "cam0").exists():
+            results["frontend"]["EuRoC 752x480"] = run_frontend("EuRoC 752x480", *euroc_frames(args.euroc))
+    results["frontend"].update(hallway(args.frames_cache))
+    print(
+        f"front end, ms/frame (mean; OpenCV threads: {results['opencv_threads']}; "
+        f"load average {results['load_average'][0]:.1f} on {os.cpu_count()} CPUs)"
+    )
+    print(f"{'sequence':18s}" + "".join(f"{s:>10s}" for s in COLUMNS) + "  features  kf")
     for name, r in results["frontend"].items():
         cols = "".join(f"{r[s]:10.2f}" for s in COLUMNS)
-        print(f"{name:16s}{cols}  {r['features_mean']:8.0f}  {r['keyframes']:3d}")
+        print(f"{name:18s}{cols}  {r['features_mean']:8.0f}  {r['keyframes']:3d}")
+    if args.only:
+        if args.out:
+            args.out.mkdir(parents=True, exist_ok=True)
+            (args.out / "frontend_bench.json").write_text(json.dumps(results, indent=2))
+        return
     results["ransac_ms_per_call"] = ransac_table()
     base = results["ransac_ms_per_call"]["cv2.findFundamentalMat FM_RANSAC"]
     print("\nRANSAC on 200 correspondences, ms/call (ratio to cv2 F)")
