@@ -42,6 +42,11 @@ Interface (what ``vio/backend.py`` consumes)
 
 Pipeline per frame
 ------------------
+Frames wider than ``max_width`` are first shrunk by an integer factor (``cv2.INTER_AREA``) and
+everything below runs on that copy, in its pixels; positions are mapped back to
+full-resolution pixels (``_to_full``) before undistortion, so every output is in the full
+camera's pixels.
+
 0. Photometric normalization (``photometric``): auto-exposure steps break KLT's brightness
    constancy, so each frame's mean/std is mapped to fixed values first.
 1. Pyramidal KLT (``cv2.calcOpticalFlowPyrLK``) of the previous frame's points on the *raw*
