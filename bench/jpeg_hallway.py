@@ -1,10 +1,11 @@
 """The synthetic hallway at a chosen resolution, as JPEG files read back from disk.
 
 A real camera recording reaches the front end as compressed files, and decoding them is part
-of the per-frame cost (about 4 ms for a 1280×720 JPEG here). The benchmarks therefore render
-the hallway once per (seed, duration, resolution), write the frames as grayscale JPEGs into a
-cache folder, and run on a ``Sequence`` whose camera decodes them with the ASL reader's loader
-(``cv2.imread``), exactly as ``vimu run`` on a recording does.
+of the per-frame cost (``decode`` in bench/frontend.py: a 1280×720 JPEG ~3× a 640×480 one). The
+benchmarks therefore render the hallway once per (seed, duration, resolution), write the frames
+as grayscale JPEGs into a cache folder (an interrupted render resumes), and run on a
+``Sequence`` whose camera decodes them with the ASL reader's loader (``cv2.imread``),
+exactly as ``vimu run`` on a recording does.
 
 Resolutions: 640×480 is the hallway's own camera (``realsense_color_camera``); 1280×720 is a
 RealSense D435i-class colour camera at 720p (fx ≈ 910 px, ~70° horizontal field of view, the
@@ -14,6 +15,7 @@ same lens distortion in normalized coordinates and the same mounting).
 from __future__ import annotations
 
 import dataclasses
+import time
 from pathlib import Path
 
 import cv2
@@ -60,6 +62,8 @@ def jpeg_sequence(
         frames = syn.frames
         renderer = Renderer(syn.world, camera, noise_sigma=syn.settings["pixel_noise"], seed=seed)
         for i, path in enumerate(tqdm(paths, desc=f"render {resolution}", disable=not progress)):
+            if path.exists():  # an interrupted render resumes
+                continue
             image = renderer.render(frames.R_world_cam[i], frames.p_world_cam[i], frame=i)
             tmp = path.with_suffix(".tmp.jpg")
             cv2.imwrite(str(tmp), image, [cv2.IMWRITE_JPEG_QUALITY, quality])
@@ -70,8 +74,6 @@ def jpeg_sequence(
 
 def decode_ms(seq: Sequence, n: int = 50) -> float:
     """Mean ms to decode one of the first ``n`` frames of ``seq``'s cam0."""
-    import time
-
     cam = seq.cameras["cam0"]
     t0 = time.perf_counter()
     for i in range(min(n, len(cam))):
