@@ -71,3 +71,30 @@ def test_stopping_early_ends_the_thread():
     assert threading.active_count() == before
     with pytest.raises(VimuError):
         list(prefetch(lambda i: None, range(2), depth=0))
+
+
+def test_a_vio_run_stops_at_a_frame_that_cannot_be_decoded():
+    # Through the pipeline: the decoder thread's error reaches the caller of run_vio unchanged.
+    import dataclasses
+    from pathlib import Path
+
+    from vimu.core.sequence import CameraStream
+    from vimu.datasets.synth.sequence import SynthConfig, synthesize
+    from vimu.vio.imu_source import SingleImu
+    from vimu.vio.pipeline import run_vio
+
+    seq = synthesize(SynthConfig(duration_s=4.0, seed=0, camera_rate_hz=10.0)).sequence
+    cam = seq.cameras["cam0"]
+    rendered: list[int] = []
+
+    def load(i: int) -> np.ndarray:
+        if i == 25:
+            raise VimuError("cannot decode image", source=Path("mav0/cam0/data/25.jpg"))
+        rendered.append(i)
+        return cam.images(i)
+
+    broken = dataclasses.replace(seq, cameras={"cam0": CameraStream("cam0", cam.t_ns, load, cam.model)})
+    with pytest.raises(VimuError) as bad:
+        run_vio(broken, SingleImu.from_sequence(broken, "imu3", "calibration"), progress=False)
+    assert "25.jpg" in str(bad.value)
+    assert max(rendered) == 24  # the decoder stops at the bad frame
