@@ -37,7 +37,7 @@ Interface (what ``vio/backend.py`` consumes)
   (homography: too little parallax for F, see below) or ``"none"`` (too few tracks to test);
   ``geometry_keyframe``: the same for the check against the last keyframe (``"none"`` also
   when that keyframe is the previous frame, already checked).
-- ``timing``: ms per stage (``validate, normalize, track, undistort, ransac, detect, keyframe,
+- ``timing``: ms per stage (``validate, resize, normalize, track, undistort, ransac, detect, keyframe,
   total``).
 
 Pipeline per frame
@@ -539,7 +539,7 @@ class FrontEnd:
         return (uv_raw + 0.5) / self._s - 0.5 if self._scaled else uv_raw
 
     def _track(self, image: np.ndarray, R_cur_prev: np.ndarray | None) -> np.ndarray:
-        """KLT forward + backward from the previous frame; updates ``_uv_raw``; (n,) bool survivors."""
+        """KLT forward + backward from the previous frame; updates ``_uv_track``; (n,) bool survivors."""
         n = len(self._ids)
         if self._prev_image is None or n == 0:
             return np.zeros(n, dtype=bool)
