@@ -4,6 +4,7 @@ back-ends the front end could use, timed side by side on the same correspondence
 
     python bench/frontend.py [--euroc ../shared/data/euroc_v101_micro] [--out DIR]
     python bench/frontend.py --only hallway          # the resolution comparison alone
+    python bench/frontend.py --only hallway --realsense 80   # + the realsense preset's first 80 frames
 
 The hallway rows decode each JPEG (``cv2.imread``, the ASL reader's loader) in the timed loop,
 on the main thread: ``decode`` is that cost, ``+decode`` the front end plus it (``vimu run``
@@ -113,6 +114,28 @@ def hallway(cache: Path, duration: float = 10.0) -> dict:
     return out
 
 
+def realsense(n: int) -> dict:
+    """The first ``n`` frames of the ``realsense`` preset (1280×720 JPEGs with blur, noise and
+    auto exposure): default ``max_width`` against full resolution, each JPEG decoded in the loop."""
+    from vimu.datasets.synth.sequence import SynthConfig, synthesize
+
+    syn = synthesize(SynthConfig(preset="realsense", duration_s=max(3.0, n / 20.0 + 1.0), seed=0))
+    cam = syn.sequence.cameras["cam0"]
+    files = [syn.frames.encoded(i) for i in tqdm(range(n), desc="render realsense", disable=None)]
+
+    def decoder(data: bytes):
+        return lambda: cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+
+    frames = [(int(t), decoder(f)) for t, f in zip(cam.t_ns[:n], files, strict=True)]
+    default = FrontEndParams()
+    return {
+        "realsense 1280x720": run_frontend("realsense", cam.model, frames, default),
+        "realsense mw=0": run_frontend(
+            "realsense", cam.model, frames, dataclasses.replace(default, max_width=0)
+        ),
+    }
+
+
 def ransac_table(reps: int = 50) -> dict:
     """Same 200 correspondences (15 % outliers, 0.3 px noise), each estimator timed per call."""
     rng = np.random.default_rng(0)
@@ -159,6 +182,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path)
     ap.add_argument("--only", choices=["hallway"], help="only the hallway resolution comparison")
     ap.add_argument("--frames-cache", type=Path, default=DEFAULT_CACHE, help="rendered JPEG frames")
+    ap.add_argument("--realsense", type=int, default=0, metavar="N", help="also N realsense-preset frames")
     args = ap.parse_args()
     results = {"opencv_threads": cv2.getNumThreads(), "load_average": os.getloadavg(), "frontend": {}}
     if args.only is None:
@@ -166,6 +190,8 @@ def main() -> None:
         if (args.euroc / "mav0" / "cam0").exists():
             results["frontend"]["EuRoC 752x480"] = run_frontend("EuRoC 752x480", *euroc_frames(args.euroc))
     results["frontend"].update(hallway(args.frames_cache))
+    if args.realsense:
+        results["frontend"].update(realsense(args.realsense))
     print(
         f"front end, ms/frame (mean; OpenCV threads: {results['opencv_threads']}; "
         f"load average {results['load_average'][0]:.1f} on {os.cpu_count()} CPUs)"
