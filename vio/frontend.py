@@ -37,11 +37,16 @@ Interface (what ``vio/backend.py`` consumes)
   (homography: too little parallax for F, see below) or ``"none"`` (too few tracks to test);
   ``geometry_keyframe``: the same for the check against the last keyframe (``"none"`` also
   when that keyframe is the previous frame, already checked).
-- ``timing``: ms per stage (``validate, normalize, track, undistort, ransac, detect, keyframe,
+- ``timing``: ms per stage (``validate, resize, normalize, track, undistort, ransac, detect, keyframe,
   total``).
 
 Pipeline per frame
 ------------------
+Frames wider than ``max_width`` are first shrunk by an integer factor (``cv2.INTER_AREA``) and
+everything below runs on that copy, in its pixels; positions are mapped back to
+full-resolution pixels (``_to_full``) before undistortion, so every output is in the full
+camera's pixels.
+
 0. Photometric normalization (``photometric``): auto-exposure steps break KLT's brightness
    constancy, so each frame's mean/std is mapped to fixed values first.
 1. Pyramidal KLT (``cv2.calcOpticalFlowPyrLK``) of the previous frame's points on the *raw*
@@ -106,6 +111,10 @@ from vimu.vio.camera import CameraLike, PinholeIntrinsics, Undistorter
 class FrontEndParams:
     """Front-end tuning. Defaults suit 640×480 and EuRoC 752×480 at 20 Hz (~200 features).
 
+    Resolution: frames wider than ``max_width`` px (0: no limit) are tracked and searched on a
+    copy downscaled by the smallest integer factor that makes it at most that wide
+    (``cv2.INTER_AREA``); outputs stay in full-resolution pixels. Every other pixel parameter is
+    in pixels of that tracking image, so a 1280×720 camera behaves like a 640×360 one.
     Photometric: ``photometric`` normalization of every frame before tracking and detection,
     ``"affine"`` (global mean/std), ``"clahe"`` or ``"none"``.
     Detection: ``max_features`` alive at most; ``grid_cols × grid_rows`` buckets with at most
@@ -127,6 +136,7 @@ class FrontEndParams:
     """
 
     photometric: str = "affine"
+    max_width: int = 960
     max_features: int = 200
     grid_cols: int = 8
     grid_rows: int = 6
@@ -163,7 +173,7 @@ class FrontEndParams:
             if not getattr(self, name) > 0:
                 raise VimuError(f"must be > 0, got {getattr(self, name)}", source="front end", field=name)
         non_negative = (
-            "min_distance_px border_px detect_min_missing klt_levels ransac_min_points "
+            "max_width min_distance_px border_px detect_min_missing klt_levels ransac_min_points "
             "kf_min_parallax_px kf_min_tracks kf_min_interval_s"
         ).split()
         for name in non_negative:
@@ -274,6 +284,16 @@ class FrontEnd:
         self.width = self.undistorter.width
         self.height = self.undistorter.height
         p = self.params
+        # Tracking image: the frame, or a copy downscaled by the smallest integer factor that
+        # brings it to max_width or less (INTER_AREA: a box filter, fast for integer factors;
+        # a 1.6× one measured 20× slower than 2×).
+        factor = -(-self.width // p.max_width) if p.max_width else 1
+        self.track_size = (self.width // factor, self.height // factor)
+        tw, th = self.track_size
+        self._scaled = self.track_size != (self.width, self.height)
+        # Full-resolution px per tracking px, per axis (x, y); ``scale``: px thresholds' factor.
+        self._s = np.array([self.width / tw, self.height / th])
+        self.scale = float(self.width / tw)
         self._klt_args = {
             "winSize": (p.klt_window, p.klt_window),
             "maxLevel": p.klt_levels,
@@ -283,11 +303,11 @@ class FrontEnd:
                 p.klt_epsilon,
             ),
         }
-        self._cell_w = self.width / p.grid_cols
-        self._cell_h = self.height / p.grid_rows
-        self._border_mask = np.zeros((self.height, self.width), np.uint8)
+        self._cell_w = tw / p.grid_cols
+        self._cell_h = th / p.grid_rows
+        self._border_mask = np.zeros((th, tw), np.uint8)
         b = p.border_px
-        self._border_mask[b : self.height - b, b : self.width - b] = 255
+        self._border_mask[b : th - b, b : tw - b] = 255
         r = int(math.ceil(p.min_distance_px))
         self._track_kernel = np.ones((2 * r + 1, 2 * r + 1), np.uint8) if r > 0 else None
         self._clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
@@ -304,7 +324,7 @@ class FrontEnd:
         """Drop every track (e.g. after a camera outage); ids keep counting up, so none is reused."""
         self._prev_image: np.ndarray | None = None
         self._ids = np.zeros(0, np.int64)
-        self._uv_raw = np.zeros((0, 2), np.float32)
+        self._uv_track = np.zeros((0, 2), np.float32)  # tracking-image px (raw, distorted)
         self._uv = np.zeros((0, 2))
         self._ages = np.zeros(0, np.int64)
         self._kf_ids = np.zeros(0, np.int64)
@@ -335,6 +355,9 @@ class FrontEnd:
         image = self._check_image(t_ns, image)
         R_cur_prev = self._check_rotation(R_cur_prev)
         lap("validate")
+        if self._scaled:
+            image = cv2.resize(image, self.track_size, interpolation=cv2.INTER_AREA)
+        lap("resize")
         image = self._normalize(image)
         lap("normalize")
 
@@ -344,11 +367,13 @@ class FrontEnd:
         lap("track")
 
         self._keep(ok)
-        xy = self.undistorter.normalized(self._uv_raw)
+        xy = self.undistorter.normalized(self._to_full(self._uv_track))
         self._uv = self.undistorter.to_pixels(xy)
         lap("undistort")
 
-        check = verify_two_view(prev_uv[ok], self._uv, self.params)
+        # F and H survive a rescaling of the coordinates: test in tracking px, where the
+        # thresholds are set (a scaled frame's tracks are as noisy as a native one's).
+        check = verify_two_view(prev_uv[ok] / self.scale, self._uv / self.scale, self.params)
         self._keep(check.inliers)
         xy = xy[check.inliers]
         check_kf = self._verify_against_keyframe()
@@ -364,11 +389,11 @@ class FrontEnd:
             new_raw = self._detect(image)
             n_detected = new_raw.shape[0]
             if n_detected:
-                new_xy = self.undistorter.normalized(new_raw)
+                new_xy = self.undistorter.normalized(self._to_full(new_raw))
                 new_ids = np.arange(self._next_id, self._next_id + n_detected, dtype=np.int64)
                 self._next_id += n_detected
                 self._ids = np.concatenate([self._ids, new_ids])
-                self._uv_raw = np.concatenate([self._uv_raw, new_raw.astype(np.float32)])
+                self._uv_track = np.concatenate([self._uv_track, new_raw.astype(np.float32)])
                 xy = np.concatenate([xy, new_xy])
                 self._uv = np.concatenate([self._uv, self.undistorter.to_pixels(new_xy)])
                 self._ages = np.concatenate([self._ages, np.zeros(n_detected, np.int64)])
@@ -388,7 +413,7 @@ class FrontEnd:
             track_ids=self._ids.copy(),
             uv=self._uv.copy(),
             xy=xy,
-            uv_raw=self._uv_raw.astype(np.float64),
+            uv_raw=self._to_full(self._uv_track.astype(np.float64)),
             ages=self._ages.copy(),
             lost_ids=lost_ids,
             is_keyframe=is_kf,
@@ -458,21 +483,32 @@ class FrontEnd:
             raise VimuError("is not a proper rotation matrix", source="front end", field="R_cur_prev")
         return R
 
-    def _rotate_raw(self, uv_raw: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """(n, 2) raw px seen after the camera turns by ``R`` (points at infinity); rays turning
-        behind the camera keep their position (KLT then starts there, as without a prediction)."""
+    def _rotate_track(self, uv_track: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """(n, 2) tracking px seen after the camera turns by ``R`` (points at infinity); rays
+        turning behind the camera keep their position (KLT then starts there, as without a
+        prediction)."""
+        uv_raw = self._to_full(np.asarray(uv_track, dtype=np.float64))
         rays = np.c_[self.undistorter.normalized(uv_raw), np.ones(len(uv_raw))] @ R.T
         ahead = rays[:, 2] > 1e-6
-        out = np.asarray(uv_raw, dtype=np.float64).copy()
+        out = uv_raw.copy()
         out[ahead] = self.undistorter.distort(rays[ahead, :2] / rays[ahead, 2:])
-        return out.astype(np.float32)
+        return self._to_track(out).astype(np.float32)
+
+    def _to_full(self, uv_track: np.ndarray) -> np.ndarray:
+        """(n, 2) tracking-image px → full-resolution raw px (pixel centres: OpenCV's convention,
+        under which ``cv2.resize`` maps the centre of tracking pixel i to (i + 0.5)·s − 0.5)."""
+        return (uv_track + 0.5) * self._s - 0.5 if self._scaled else uv_track
+
+    def _to_track(self, uv_raw: np.ndarray) -> np.ndarray:
+        """(n, 2) full-resolution raw px → tracking-image px; inverse of ``_to_full``."""
+        return (uv_raw + 0.5) / self._s - 0.5 if self._scaled else uv_raw
 
     def _track(self, image: np.ndarray, R_cur_prev: np.ndarray | None) -> np.ndarray:
-        """KLT forward + backward from the previous frame; updates ``_uv_raw``; (n,) bool survivors."""
+        """KLT forward + backward from the previous frame; updates ``_uv_track``; (n,) bool survivors."""
         n = len(self._ids)
         if self._prev_image is None or n == 0:
             return np.zeros(n, dtype=bool)
-        p0 = self._uv_raw.reshape(-1, 1, 2)
+        p0 = self._uv_track.reshape(-1, 1, 2)
         if R_cur_prev is None:
             p1, st1, _ = cv2.calcOpticalFlowPyrLK(self._prev_image, image, p0, None, **self._klt_args)
             # The backward pass starts at p1, not at p0: seeded with the answer, a wrong track
@@ -480,27 +516,26 @@ class FrontEnd:
             p0b, st0, _ = cv2.calcOpticalFlowPyrLK(image, self._prev_image, p1, None, **self._klt_args)
         else:
             flags = cv2.OPTFLOW_USE_INITIAL_FLOW
-            guess = self._rotate_raw(self._uv_raw, R_cur_prev).reshape(-1, 1, 2)
+            guess = self._rotate_track(self._uv_track, R_cur_prev).reshape(-1, 1, 2)
             p1, st1, _ = cv2.calcOpticalFlowPyrLK(
                 self._prev_image, image, p0, guess, flags=flags, **self._klt_args
             )
             # Backward seed: p1 turned back, derived from p1 (not p0), so a wrong p1 stays wrong.
-            back = self._rotate_raw(p1.reshape(-1, 2), R_cur_prev.T).reshape(-1, 1, 2)
+            back = self._rotate_track(p1.reshape(-1, 2), R_cur_prev.T).reshape(-1, 1, 2)
             p0b, st0, _ = cv2.calcOpticalFlowPyrLK(
                 image, self._prev_image, p1, back, flags=flags, **self._klt_args
             )
         p1 = p1.reshape(-1, 2)
-        fb = np.linalg.norm(p0b.reshape(-1, 2) - self._uv_raw, axis=1)
-        inside = (
-            (p1[:, 0] >= 0) & (p1[:, 0] <= self.width - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= self.height - 1)
-        )
+        fb = np.linalg.norm(p0b.reshape(-1, 2) - self._uv_track, axis=1)
+        tw, th = self.track_size
+        inside = (p1[:, 0] >= 0) & (p1[:, 0] <= tw - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= th - 1)
         ok = (st1.ravel() == 1) & (st0.ravel() == 1) & inside & (fb < self.params.fb_threshold_px)
-        self._uv_raw = p1.astype(np.float32)
+        self._uv_track = p1.astype(np.float32)
         return ok
 
     def _keep(self, mask: np.ndarray) -> None:
         self._ids = self._ids[mask]
-        self._uv_raw = self._uv_raw[mask]
+        self._uv_track = self._uv_track[mask]
         self._ages = self._ages[mask]
         self._uv = self._uv[mask]
 
@@ -514,7 +549,7 @@ class FrontEnd:
         if not self.params.verify_against_keyframe or self._kf_t is None or self._kf_t == self._t_prev:
             return GeometryCheck(keep, "none")
         _, i_kf, i_now = np.intersect1d(self._kf_ids, self._ids, assume_unique=True, return_indices=True)
-        check = verify_two_view(self._kf_uv[i_kf], self._uv[i_now], self.params)
+        check = verify_two_view(self._kf_uv[i_kf] / self.scale, self._uv[i_now] / self.scale, self.params)
         keep[i_now[~check.inliers]] = False
         return GeometryCheck(keep, check.model)
 
@@ -540,7 +575,7 @@ class FrontEnd:
         else:
             ratio = 0.0 if len(self._ids) else 1.0
         is_kf = (
-            parallax >= p.kf_min_parallax_px
+            parallax >= p.kf_min_parallax_px * self.scale  # parallax: full-resolution px
             or ratio < p.kf_min_tracked_ratio
             # fewer than kf_min_tracks of the keyframe's tracks left, and some were lost
             or i_kf.size < min(p.kf_min_tracks, self._kf_ids.size)
@@ -549,13 +584,19 @@ class FrontEnd:
         return bool(is_kf), parallax
 
     def _detect(self, image: np.ndarray) -> np.ndarray:
-        """New Shi–Tomasi corners away from existing tracks, bucketed; (m, 2) raw px."""
+        """New Shi–Tomasi corners away from existing tracks, bucketed; (m, 2) tracking px.
+
+        One search over the whole tracking image: searching only the cells the fill can reach
+        (strips of under-filled cells plus a margin) measured slower, 9.6 against 5.2 ms/frame
+        at 640×480 (docs/frontend.md), because most cells are under-filled when detection runs
+        and each strip is a call of its own."""
         p = self.params
         mask = self._border_mask
         if len(self._ids) and self._track_kernel is not None:
             occupied = np.zeros_like(mask)
-            xi = np.clip(np.rint(self._uv_raw[:, 0]).astype(int), 0, self.width - 1)
-            yi = np.clip(np.rint(self._uv_raw[:, 1]).astype(int), 0, self.height - 1)
+            tw, th = self.track_size
+            xi = np.clip(np.rint(self._uv_track[:, 0]).astype(int), 0, tw - 1)
+            yi = np.clip(np.rint(self._uv_track[:, 1]).astype(int), 0, th - 1)
             occupied[yi, xi] = 255
             mask = np.where(cv2.dilate(occupied, self._track_kernel) > 0, 0, mask).astype(np.uint8)
         corners = cv2.goodFeaturesToTrack(
@@ -571,7 +612,7 @@ class FrontEnd:
         corners = corners.reshape(-1, 2).astype(np.float64)  # strongest first
         n_cells = p.grid_cols * p.grid_rows
         cell = self._cell_of(corners)
-        existing = np.bincount(self._cell_of(self._uv_raw), minlength=n_cells)
+        existing = np.bincount(self._cell_of(self._uv_track), minlength=n_cells)
         # Rank of each corner within its cell (by strength), counting the cell's existing tracks.
         order = np.argsort(cell, kind="stable")
         first = np.searchsorted(cell[order], cell[order], side="left")
