@@ -15,6 +15,7 @@ COMMANDS: tuple[str, ...] = (
     "fuse",
     "array",
     "eval",
+    "sweep",
     "simulate",
     "allan",
     "study",
