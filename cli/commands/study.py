@@ -1,4 +1,5 @@
-"""``vimu study scaling``: the paper's scaling study (Table 1, Figure 1) from simulation."""
+"""``vimu study scaling``: the paper's scaling study (Table 1, Figure 1) from simulation.
+``vimu study vio-scaling``: VIO accuracy against the number of fused IMUs, a ready sweep."""
 
 from __future__ import annotations
 
@@ -58,10 +59,73 @@ def register(sub) -> None:
     )
     s.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz (default 100, as the paper)")
     s.add_argument("--seed", type=int, default=0)
+    v = studies.add_parser(
+        "vio-scaling",
+        help="VIO ATE against the number of fused IMUs (1..max) over seeds, as a sweep",
+        description="Writes DIR/vio-scaling.yaml, a sweep of the synthetic PRESET x seeds x the first N IMUs "
+        "fused (N = 1..max; N = 1 is imu1 alone), and runs it like `vimu sweep` (same engine, cache and "
+        "resume): DIR/summary.csv has one row per N with the mean ATE and its 95%% CI over seeds, "
+        "DIR/ate_vs_imus.png the figure, DIR/report.html everything.",
+    )
+    v.add_argument("--out", required=True, type=Path, metavar="DIR")
+    v.add_argument("--preset", default="hallway", help="synthetic preset (default hallway)")
+    v.add_argument("--seeds", type=int, default=5, metavar="K", help="seeds 0..K-1 (default 5)")
+    v.add_argument(
+        "--duration", type=float, default=60.0, metavar="S", help="sequence length, s (default 60)"
+    )
+    v.add_argument("--max-imus", type=int, default=5, metavar="N", help="fuse 1..N IMUs (default 5)")
+    v.add_argument("--noise", default="calibration", help="noise model of every run (default calibration)")
+    where = v.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers", type=int, default=2, metavar="N", help="local worker processes (default 2)"
+    )
+    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask cluster")
+    v.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
 
+def vio_scaling_sweep(preset: str, seeds: int, duration_s: float, max_imus: int, noise: str) -> dict:
+    """The sweep file of ``vimu study vio-scaling``."""
+    if seeds < 1:
+        raise VimuError("need at least one seed", field="--seeds")
+    if max_imus < 1:
+        raise VimuError("need at least one IMU", field="--max-imus")
+    imus = [f"imu{k}" for k in range(1, max_imus + 1)]
+    return {
+        "name": f"vio-scaling-{preset}",
+        "base": {"noise": noise},
+        "axes": {
+            "dataset": [
+                {
+                    "synthetic": preset,
+                    "duration_s": duration_s,
+                    "n_imus": max_imus,
+                    "seeds": list(range(seeds)),
+                    "name": preset,
+                }
+            ],
+            "imu_source": [{"generate": {"imus": imus, "prefixes": list(range(1, max_imus + 1))}}],
+        },
+    }
+
+
+def run_vio_scaling(args) -> int:
+    import yaml
+
+    from vimu.main import main
+
+    doc = vio_scaling_sweep(args.preset, args.seeds, args.duration, args.max_imus, args.noise)
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "vio-scaling.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    argv = ["sweep", str(path), "--out", str(args.out)]
+    argv += ["--scheduler", args.scheduler] if args.scheduler else ["--workers", str(args.workers)]
+    return main(argv + (["--no-progress"] if args.no_progress else []))
+
+
 def run(args) -> int:
+    if args.study == "vio-scaling":
+        return run_vio_scaling(args)
     ns = parse_n(args.n)
     study = scaling_study(
         ns,
