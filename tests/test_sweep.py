@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
+from vimu.core.errors import VimuError
 from vimu.main import main
 
 VIMU = [sys.executable, "-m", "vimu"]
@@ -239,3 +240,31 @@ def test_dry_run_lists_runs_and_status(sweep_file, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "12 runs: 0 done, 12 to run" in out and out.count("pending") == 12
     assert "virtual(imu1+imu2+imu3)" in out
+
+
+def test_vio_scaling_study_is_a_sweep_of_the_first_n_imus_over_seeds(tmp_path):
+    from vimu.commands.study import vio_scaling_sweep
+    from vimu.commands.sweep import resolve_config
+    from vimu.eval.sweep import plan
+
+    p = plan(
+        vio_scaling_sweep("hallway", 3, 20.0, 4, "calibration"), tmp_path, resolve_config, source="study"
+    )
+    assert len(p.runs) == 12 and {r.seed for r in p.runs} == {0, 1, 2}
+    assert sorted({(r.n_imus, r.axes["imu_source"]) for r in p.runs}) == [
+        (1, "imu1"),
+        (2, "virtual(imu1+imu2)"),
+        (3, "virtual(imu1+imu2+imu3)"),
+        (4, "virtual(imu1+imu2+imu3+imu4)"),
+    ]
+    # One configuration per N (the seed is not part of it); one rendered sequence per seed.
+    assert len({r.group for r in p.runs}) == 4
+    assert len(p.synthetic) == 3
+    assert all(
+        ds.synthetic["n_imus"] == 4 and ds.synthetic["duration_s"] == 20.0 for ds in p.synthetic.values()
+    )
+    with pytest.raises(VimuError) as err:
+        plan(
+            vio_scaling_sweep("hallway", 1, 20.0, 6, "calibration"), tmp_path, resolve_config, source="study"
+        )
+    assert err.value.field == "axes.dataset[0].n_imus"
