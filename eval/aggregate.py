@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vimu import __version__
+from vimu.core.version import __version__
 
 DPI = 110
 PLOTS = {"boxplot": "ate_boxplot.png", "scaling": "ate_vs_imus.png"}

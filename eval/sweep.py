@@ -24,8 +24,8 @@ its resolved configuration (the dataset path replaced by the dataset's fingerpri
 perturbation, the evaluation settings and the vimu version, so an unchanged run is found
 again and skipped (:mod:`vimu.eval.sweep_engine` executes them). The run configuration is
 validated by a ``resolve`` callable the caller passes in (the run-configuration module sits
-above this layer): ``resolve(raw, overrides, source) -> resolved mapping``, raising
-:class:`VimuError`.
+above this layer): ``resolve(raw, overrides, source) -> (resolved mapping, IMU-source label,
+number of IMUs)``, raising :class:`VimuError`.
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ from os import PathLike
 from pathlib import Path
 from typing import Any
 
-from vimu import __version__
 from vimu.core.errors import VimuError
+from vimu.core.version import __version__
 from vimu.core.yamlfile import read_yaml_mapping
 
 TOP_KEYS = ("name", "base", "axes", "zip", "eval", "timeout_s", "memory_limit")
@@ -56,7 +56,7 @@ ALIGNMENTS = ("se3", "sim3", "posyaw", "none")
 DEFAULT_TIMEOUT_S = 3600.0
 DEFAULT_MEMORY = "4GiB"
 
-Resolver = Callable[[dict, list[str], str], dict]
+Resolver = Callable[[dict, list[str], str], tuple[dict, str, int]]
 
 
 def stable_hash(obj: Any, n: int = 16) -> str:
@@ -237,12 +237,6 @@ def _datasets(items: list, source: str, base_dir: Path, cache: Path) -> list[Dat
             extra.append(beside)
         out.append(Dataset(str(name or path.name), seed, item, "data-" + _fingerprint_path(path, extra)))
     return out
-
-
-def _source_label(spec: dict) -> str:
-    if "single" in spec:
-        return str(spec["single"])
-    return "virtual(" + "+".join(spec["virtual"]) + ")"
 
 
 def _one_source(imus: list[str]) -> dict:
@@ -497,7 +491,7 @@ def plan(
         if "noise" in combo:
             raw["noise"] = combo["noise"]
         overrides = [f"{k}={json.dumps(combo[k])}" for k in set_axes]
-        config = resolve(raw, overrides, source)
+        config, source_label, n_imus = resolve(raw, overrides, source)
         perturb = combo.get("perturb", {})
         hashed = copy.deepcopy(config)
         hashed["dataset"] = {k: v for k, v in hashed["dataset"].items() if k not in ("path", "imu_chain")}
@@ -514,17 +508,15 @@ def plan(
         if run_id in ids:
             continue  # two axis values that resolve to the same run
         ids.add(run_id)
-        src = config["imu_source"]
         shown = {
             "dataset": ds.name,
-            "imu_source": _source_label(src),
+            "imu_source": source_label,
             "noise": str(config["noise"]),
             "perturb": perturb_label(perturb),
             **{k: json.dumps(combo[k]) if not isinstance(combo[k], str) else combo[k] for k in set_axes},
         }
         seed = "" if ds.seed is None else f" seed {ds.seed}"
         label = " · ".join(v for k, v in shown.items() if k != "perturb" or v != "none") + seed
-        n_imus = 1 if "single" in src else len(src["virtual"])
         runs.append(PlannedRun(run_id, label, shown, ds.seed, n_imus, config, perturb, ds))
     if not runs:
         raise VimuError("the product of the axes has no run", source=source, field="axes")

@@ -26,11 +26,12 @@ import shutil
 import subprocess
 import time
 import uuid
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from vimu import __version__
+from vimu.core.version import __version__
 from vimu.eval.sweep import PlannedRun, SweepPlan, synthetic_config
 
 RESULT_FILE = "result.json"
@@ -263,6 +264,8 @@ def run_sweep(
     if scheduler:
         client = Client(scheduler, timeout="30s")
     else:
+        # The scheduler's HTTP server falls back to a free port when 8787 is taken: not news.
+        warnings.filterwarnings("ignore", message="Port 8787 is already in use")
         cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=1,

@@ -49,16 +49,18 @@ def register(subparsers) -> None:
     p.set_defaults(run=run)
 
 
-def resolve_config(raw: dict, overrides: list[str], source: str) -> dict:
-    """A run configuration with every default filled in (what the run id hashes)."""
+def resolve_config(raw: dict, overrides: list[str], source: str) -> tuple[dict, str, int]:
+    """(the run configuration with every default filled in, what the run id hashes; the IMU
+    source's label; the number of IMUs it reads)."""
     from vimu.vio.config import resolve
 
     config = resolve(raw, overrides, source)
     resolved = copy.deepcopy(config.resolved)
+    resolved["imu_source"] = config.source.to_config()
     resolved["frontend"] = dataclasses.asdict(config.frontend)
     resolved["backend"] = dataclasses.asdict(config.backend)
     resolved["dataset"]["path"] = str(config.dataset_path)
-    return resolved
+    return resolved, config.source.label, len(config.source.imus)
 
 
 def run(args: argparse.Namespace) -> int:
