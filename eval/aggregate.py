@@ -518,12 +518,16 @@ def plot_scaling(summary: Summary, path: Path) -> Path:
         if not pts:
             continue
         ns = np.array([n for n, _ in pts], dtype=float)
+        # Configurations with the same N (e.g. every single IMU) side by side, not on top of each other.
+        rank = np.array([np.sum(ns[:i] == n) for i, n in enumerate(ns)])
+        count = np.array([np.sum(ns == n) for n in ns])
+        x = ns + 0.08 * (rank - (count - 1) / 2)
         mean = np.array([s["mean"] for _, s in pts])
         lo = np.array([s["mean"] if s["ci95_lo"] is None else s["ci95_lo"] for _, s in pts])
         hi = np.array([s["mean"] if s["ci95_hi"] is None else s["ci95_hi"] for _, s in pts])
         name = " · ".join(dict(zip(others, ctx, strict=True))[a] for a in varying) or "mean over seeds"
         ax.errorbar(
-            ns,
+            x,
             mean,
             yerr=[mean - lo, hi - mean],
             fmt="o",

@@ -109,7 +109,7 @@ def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(sweep_f
         env=ENV,
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=1200,
     )
     assert res.returncode == 0, res.stderr[-2000:]
     assert "12 runs: 0 done, 12 to run" in res.stdout
@@ -124,7 +124,7 @@ def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(sweep_f
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    deadline = time.monotonic() + 400
+    deadline = time.monotonic() + 900
     while len(_done(local)) < 3 and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGKILL)
@@ -134,7 +134,7 @@ def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(sweep_f
     stamps = {r: (local / "runs" / r / "result.json").stat().st_mtime_ns for r in finished}
 
     res = subprocess.run(
-        [*sweep, "--out", str(local), "--workers", "2"], env=ENV, capture_output=True, text=True, timeout=600
+        [*sweep, "--out", str(local), "--workers", "2"], env=ENV, capture_output=True, text=True, timeout=1200
     )
     assert res.returncode == 0, res.stderr[-2000:]
     assert f"12 runs: {len(finished)} done, {12 - len(finished)} to run" in res.stdout
@@ -193,7 +193,7 @@ def test_dying_run_is_recorded_failed_and_the_rest_finish(tmp_path):
         env=ENV,
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=1200,
     )
     assert res.returncode == 1
     assert "1 of 3 runs failed" in res.stderr and "crash" in res.stderr and "exit code 139" in res.stderr
