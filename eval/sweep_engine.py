@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from vimu.core.errors import VimuError
 from vimu.core.version import __version__
 from vimu.eval.sweep import PlannedRun, SweepPlan, synthetic_config
 
@@ -262,7 +263,12 @@ def run_sweep(
 
     cluster = None
     if scheduler:
-        client = Client(scheduler, timeout="30s")
+        try:
+            client = Client(scheduler, timeout="30s")
+        except (OSError, TimeoutError, ValueError) as err:
+            raise VimuError(
+                f"cannot reach the Dask scheduler at {scheduler}: {err}", field="--scheduler"
+            ) from None
     else:
         # The scheduler's HTTP server falls back to a free port when 8787 is taken: not news.
         warnings.filterwarnings("ignore", message="Port 8787 is already in use")
