@@ -190,8 +190,10 @@ def execute_run(task: dict, *_dependencies) -> dict:
         why = _exit_text(code) if code != 0 else f"exit code 0 but no {EVAL_FILE}"
         if code is None:
             why += f" after {float(task['timeout_s']):g} s"
-        result["error"] = why
-        result["stderr_tail"] = _tail(tmp / "stderr.txt")
+        tail = _tail(tmp / "stderr.txt")
+        last = tail.splitlines()[-1].strip() if tail else ""
+        result["error"] = f"{why}: {last[:300]}" if last else why
+        result["stderr_tail"] = tail
     _write_json(tmp / RESULT_FILE, result)
     if final.exists():
         shutil.rmtree(final)

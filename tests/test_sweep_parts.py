@@ -77,7 +77,7 @@ def test_run_past_its_timeout_is_killed_and_recorded_failed(tmp_path):
     }
     result = execute_run(task)
     assert result["status"] == "failed" and result["returncode"] is None
-    assert result["error"] == "timed out after 2 s" and "started" in result["stderr_tail"]
+    assert result["error"] == "timed out after 2 s: started" and "started" in result["stderr_tail"]
     assert result["seconds"] < 30
     assert json.loads((tmp_path / "runs" / "slow" / "result.json").read_text())["status"] == "failed"
 
