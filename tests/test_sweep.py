@@ -178,12 +178,13 @@ def test_dying_run_is_recorded_failed_and_the_rest_finish(tmp_path):
         "name": "crash",
         "base": {"noise": "calibration", "dataset": {"camera": "none"}},  # no camera: dead reckoning
         "axes": {
-            "dataset": [{"synthetic": "hallway", "duration_s": 3, "seeds": [0], "camera_rate_hz": 5}],
+            "dataset": [{"synthetic": "hallway", "duration_s": 4, "seeds": [0], "camera_rate_hz": 5}],
             "imu_source": [{"single": "imu1"}, {"single": "imu2"}, {"virtual": ["imu1", "imu2"]}],
             "perturb": [None, None, {"name": "crash", "process_exit": 139}],
         },
         "zip": [["imu_source", "perturb"]],
-        "eval": {"rpe_deltas_m": [0.5]},
+        # The first seconds of the hallway are a straight line: no alignment (it would be degenerate).
+        "eval": {"align": "none", "rpe_deltas_m": [0.5]},
     }
     path = tmp_path / "crash.yaml"
     path.write_text(yaml.safe_dump(doc))
