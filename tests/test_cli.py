@@ -17,7 +17,8 @@ def test_help_lists_every_command_without_loading_the_library():
         "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
         "    try: main(['--help'])\n"
         "    except SystemExit: pass\n"
-        "heavy = sorted(m for m in ('numpy', 'scipy', 'gtsam', 'cv2', 'matplotlib', 'evo') if m in sys.modules)\n"
+        "libs = ('numpy', 'scipy', 'gtsam', 'cv2', 'matplotlib', 'evo')\n"
+        "heavy = sorted(m for m in libs if m in sys.modules)\n"
         "print(heavy); print(out.getvalue())\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -40,3 +41,11 @@ def test_version_and_a_commands_help(capsys):
     with pytest.raises(SystemExit) as end:
         main(["evall"])
     assert end.value.code == 2 and "invalid choice: 'evall'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_each_command_starts_as_a_program(command):
+    """One subprocess per command: ``python -m vimu CMD --help`` imports the command and builds
+    its parser in a fresh interpreter (the in-process tests cover what the commands do)."""
+    done = subprocess.run([sys.executable, "-m", "vimu", command, "--help"], capture_output=True, text=True)
+    assert done.returncode == 0 and f"usage: vimu {command}" in done.stdout, done.stderr
