@@ -44,6 +44,9 @@ SUMMARIES: dict[str, str] = {
     "align-gt": "estimate the clock offset and rotation between ground truth and an IMU",
     "run": "run VIO (or IMU-only dead reckoning) on a dataset with one IMU or the virtual IMU",
     "demo": "synthetic hallway: VIO with one IMU vs the 5-IMU virtual IMU, evaluated, in one command",
+    "export": "write a dataset whose imu0 is any IMU source, with configs for other VIO systems",
+    "fdir": "fault detection and isolation on an IMU array's parity residuals",
+    "inject": "inject a fault (bias, ramp, stuck, spikes, ...) into an IMU CSV",
 }
 
 
@@ -63,9 +66,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     named = _named_command(sys.argv[1:] if argv is None else argv)
     for name in COMMANDS:
-        if name == named or (named is None and name not in SUMMARIES):
+        if name == named:
             importlib.import_module(f"vimu.commands.{name.replace('-', '_')}").register(sub)
-        elif named is None:
+        elif named is None:  # listing only: no command module (and no library) imported
             sub.add_parser(name, help=SUMMARIES[name])
     return parser
 

@@ -26,7 +26,7 @@ def test_help_lists_every_command_without_loading_the_library():
     assert heavy == "[]", heavy
     for name in COMMANDS:
         assert name in listing and SUMMARIES[name][:30] in listing, name
-    assert set(SUMMARIES) <= set(COMMANDS)
+    assert set(SUMMARIES) == set(COMMANDS)
 
 
 def test_version_and_a_commands_help(capsys):
