@@ -282,6 +282,22 @@ class Synthetic:
     motion: Motion | None = None
 
 
+def _column(motion, config: SynthConfig, progress: bool) -> tuple[dict, dict]:
+    """The MagPIE column's samples and calibrations along ``motion`` (per-IMU clocks unless ideal)."""
+    sim = simulate_array(
+        motion,
+        magpie_calibrations(config.n_imus),
+        get_preset(config.imu_preset),
+        config.duration_s,
+        seed=config.seed,
+        timing=Timing() if config.ideal_clocks else Timing.independent(),
+        noise=config.imu_noise,
+        truth_rate_hz=0,
+        progress=progress,
+    )
+    return dict(sim.imus), dict(sim.calibrations)
+
+
 def synthesize(config: SynthConfig, *, world: World | None = None, progress: bool = False) -> Synthetic:
     """Build the synthetic ``Sequence`` for ``config`` (IMUs simulated now, images on demand)."""
     if config.preset == "realsense":
@@ -289,20 +305,7 @@ def synthesize(config: SynthConfig, *, world: World | None = None, progress: boo
     motion = build_motion(config.preset, config.duration_s, config.t0_ns)
     world = world or hallway_world(config.seed)
     camera = realsense_color_camera(config.camera_rate_hz)
-    preset = get_preset(config.imu_preset)
-    timing = Timing() if config.ideal_clocks else Timing.independent()
-    sim = simulate_array(
-        motion,
-        magpie_calibrations(config.n_imus),
-        preset,
-        config.duration_s,
-        seed=config.seed,
-        timing=timing,
-        noise=config.imu_noise,
-        truth_rate_hz=0,
-        progress=progress,
-    )
-    imus, calibs = dict(sim.imus), dict(sim.calibrations)
+    imus, calibs = _column(motion, config, progress)
     if config.with_imu0:
         # The RealSense IMU shares the camera's clock, so it samples on the body clock.
         rs = simulate_array(
@@ -434,19 +437,7 @@ def synthesize_realsense(
 
     frames = RealSenseFrames(degrader, R_wc, p_wc)
 
-    timing = Timing() if config.ideal_clocks else Timing.independent()
-    sim = simulate_array(
-        motion,
-        magpie_calibrations(config.n_imus),
-        get_preset(config.imu_preset),
-        config.duration_s,
-        seed=config.seed,
-        timing=timing,
-        noise=config.imu_noise,
-        truth_rate_hz=0,
-        progress=progress,
-    )
-    imus, calibs = dict(sim.imus), dict(sim.calibrations)
+    imus, calibs = _column(motion, config, progress)
     imu0_report = None
     if config.with_imu0:
         errors = imu0_errors(_imu0_calibration(), d, config.seed)
