@@ -59,6 +59,15 @@ DEFAULT_MEMORY = "4GiB"
 Resolver = Callable[[dict, list[str], str], tuple[dict, str, int]]
 
 
+def _no_unknown(mapping: dict, allowed: set, message: str, source: str, where: str | None) -> None:
+    """A VimuError naming the first key of ``mapping`` not in ``allowed`` (under ``where``)."""
+    unknown = sorted(set(mapping) - allowed)
+    if unknown:
+        raise VimuError(
+            message, source=source, field=unknown[0] if where is None else f"{where}.{unknown[0]}"
+        )
+
+
 def stable_hash(obj: Any, n: int = 16) -> str:
     """Hex digest (first ``n`` characters) of the canonical JSON of ``obj``."""
     text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
@@ -191,13 +200,13 @@ def _datasets(items: list, source: str, base_dir: Path, cache: Path) -> list[Dat
                 )
             run_keys = {k: item.pop(k) for k in ("camera",) if k in item}
             settings.update(item)
-            unknown = sorted(set(settings) - set(fields) - {"seed"})
-            if unknown:
-                raise VimuError(
-                    f"unknown synthetic setting (expected one of {', '.join(fields)})",
-                    source=source,
-                    field=f"{where}.{unknown[0]}",
-                )
+            _no_unknown(
+                settings,
+                set(fields) - {"seed"},
+                f"unknown synthetic setting (expected one of {', '.join(fields)})",
+                source,
+                where,
+            )
             for seed in seeds:
                 values = {**{k: v for k, v in fields.items() if k != "t0_ns"}, **settings, "seed": int(seed)}
                 try:
@@ -214,13 +223,13 @@ def _datasets(items: list, source: str, base_dir: Path, cache: Path) -> list[Dat
         if "path" not in item:
             raise VimuError("expected 'path' or 'synthetic'", source=source, field=where)
         seed = item.pop("seed", None)
-        unknown = sorted(set(item) - set(DATASET_RUN_KEYS))
-        if unknown:
-            raise VimuError(
-                f"unknown dataset key (expected name, seed, {', '.join(DATASET_RUN_KEYS)} or synthetic)",
-                source=source,
-                field=f"{where}.{unknown[0]}",
-            )
+        _no_unknown(
+            item,
+            set(DATASET_RUN_KEYS),
+            f"unknown dataset key (expected name, seed, {', '.join(DATASET_RUN_KEYS)} or synthetic)",
+            source,
+            where,
+        )
         path = Path(str(item["path"])).expanduser()
         path = path if path.is_absolute() else (base_dir / path).resolve()
         if not path.exists():
@@ -270,13 +279,13 @@ def _imu_sources(items: list, source: str) -> list[dict]:
         where += ".generate"
         if not isinstance(gen, dict):
             raise VimuError("expected a mapping", source=source, field=where)
-        unknown = sorted(set(gen) - set(GENERATE_KEYS))
-        if unknown:
-            raise VimuError(
-                f"unknown key (expected one of {', '.join(GENERATE_KEYS)})",
-                source=source,
-                field=f"{where}.{unknown[0]}",
-            )
+        _no_unknown(
+            gen,
+            set(GENERATE_KEYS),
+            f"unknown key (expected one of {', '.join(GENERATE_KEYS)})",
+            source,
+            where,
+        )
         imus = gen.get("imus")
         if not isinstance(imus, list) or not imus or len(set(map(str, imus))) != len(imus):
             raise VimuError("expected a list of distinct IMU names", source=source, field=f"{where}.imus")
@@ -309,13 +318,13 @@ def _perturbs(items: list, source: str) -> list[dict]:
             continue
         if not isinstance(item, dict):
             raise VimuError("expected a mapping or null", source=source, field=where)
-        unknown = sorted(set(item) - set(PERTURB_KEYS))
-        if unknown:
-            raise VimuError(
-                f"unknown perturbation (expected one of {', '.join(PERTURB_KEYS)})",
-                source=source,
-                field=f"{where}.{unknown[0]}",
-            )
+        _no_unknown(
+            item,
+            set(PERTURB_KEYS),
+            f"unknown perturbation (expected one of {', '.join(PERTURB_KEYS)})",
+            source,
+            where,
+        )
         from vimu.eval.sweep_perturb import check_perturb
 
         check_perturb(item, source, where)
@@ -415,11 +424,7 @@ def plan(
 ) -> SweepPlan:
     """Validate a sweep mapping and expand it into runs (synthetic data goes to ``OUT/cache``)."""
     out, base_dir = Path(out), Path(base_dir)
-    unknown = sorted(set(doc) - set(TOP_KEYS))
-    if unknown:
-        raise VimuError(
-            f"unknown key (expected one of {', '.join(TOP_KEYS)})", source=source, field=unknown[0]
-        )
+    _no_unknown(doc, set(TOP_KEYS), f"unknown key (expected one of {', '.join(TOP_KEYS)})", source, None)
     base = doc.get("base") or {}
     if not isinstance(base, dict):
         raise VimuError("expected a run configuration mapping", source=source, field="base")
