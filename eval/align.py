@@ -1,10 +1,14 @@
-"""Align an estimated trajectory to ground truth: SE(3), Sim(3) (evo's Umeyama) or position + yaw.
+"""Align an estimated trajectory to ground truth: SE(3), Sim(3) (evo's Umeyama), position + yaw, or
+the first pose (evo's ``--align_origin``).
 
 Every alignment is a similarity ``p_gt = s·R·p_est + t`` from the estimate's world frame into
 the ground truth's, applied from the left to the estimate's poses, as ``evo_ape -a`` / ``-as``
 do. Position + yaw (4-DoF: translation and a rotation about the gravity-aligned world Z axis)
 is the right choice for visual-inertial odometry, whose roll and pitch are observable through
 gravity; evo has no such constraint, so :func:`umeyama_posyaw` supplies it and evo applies it.
+It is ``vimu eval``'s default. Origin alignment maps the estimate's first pose onto the ground
+truth's (``T = T_gt,0 · T_est,0⁻¹``): nothing is fitted, so the error grows from zero at the start
+as the drift of a dead-reckoned or odometry track does.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ class Alignment(str, Enum):
     SE3 = "se3"  # rotation + translation (evo_ape -a)
     SIM3 = "sim3"  # rotation + translation + scale (evo_ape -as)
     POSYAW = "posyaw"  # translation + rotation about world Z (4-DoF)
+    ORIGIN = "origin"  # first estimated pose onto the first matched ground-truth pose (evo --align_origin)
 
 
 @dataclass(frozen=True)
@@ -90,7 +95,8 @@ def align(
     """Return a copy of ``est`` aligned to ``ref`` (same length, associated) and the transform.
 
     SE(3)/Sim(3) call evo's ``PosePath3D.align`` (Umeyama), exactly like ``evo_ape -a [-s]``;
-    position + yaw fits :func:`umeyama_posyaw` and applies it with evo's ``transform``.
+    position + yaw fits :func:`umeyama_posyaw` and applies it with evo's ``transform``; origin is
+    evo's ``align_origin`` (``evo_ape --align_origin``).
     Degenerate geometry (e.g. a standing or straight-line estimate) raises :class:`VimuError`.
     """
     method = Alignment(method)
@@ -99,6 +105,9 @@ def align(
     try:
         if method is Alignment.NONE:
             R, t, s = np.eye(3), np.zeros(3), 1.0
+        elif method is Alignment.ORIGIN:
+            T = aligned.align_origin(ref)
+            R, t, s = T[:3, :3], T[:3, 3], 1.0
         elif method is Alignment.POSYAW:
             R, t = umeyama_posyaw(est.positions_xyz.T, ref.positions_xyz.T)
             s = 1.0

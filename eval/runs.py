@@ -22,7 +22,7 @@ from evo.core.trajectory import PoseTrajectory3D
 from vimu.core.errors import VimuError
 from vimu.datasets import tum
 from vimu.eval.trajectory import to_evo
-from vimu.runs import TRAJECTORY_FILE, read_run, run_label
+from vimu.runs import TRAJECTORY_FILE, RunFolder, read_run, run_label
 
 __all__ = ["Run", "load_runs", "read_tum", "run_label"]
 
@@ -42,12 +42,14 @@ def read_tum(path: str | PathLike, name: str | None = None) -> PoseTrajectory3D:
 
 @dataclass(frozen=True)
 class Run:
-    """One configuration's result: its label, folder, trajectory file and trajectory."""
+    """One configuration's result: its label, folder, trajectory file, trajectory and the run
+    folder's records (``run.json``, ``timing.json``, configuration; empty for a bare TUM file)."""
 
     label: str
     directory: Path
     trajectory_path: Path
     trajectory: PoseTrajectory3D
+    folder: RunFolder
 
 
 def load_runs(runs: Sequence[str | PathLike]) -> list[Run]:
@@ -64,7 +66,7 @@ def load_runs(runs: Sequence[str | PathLike]) -> list[Run]:
         if counts[label] > 1:
             path = f.trajectory_path
             label = f"{label} [{path.stem if path.name != TRAJECTORY_FILE else f.directory.resolve().name}]"
-        out.append(Run(label, f.directory, f.trajectory_path, read_tum(f.trajectory_path, name=label)))
+        out.append(Run(label, f.directory, f.trajectory_path, read_tum(f.trajectory_path, name=label), f))
     dupes = [label for label, n in Counter(r.label for r in out).items() if n > 1]
     if dupes:
         raise VimuError(f"two runs give the same configuration label {dupes[0]!r}", source="RUN_DIR")

@@ -89,10 +89,56 @@ def associate(
             field="timestamp",
         ) from err
     if ref_m.num_poses < min_matches:
+        advice = match_advice(ref, est, ref_m.num_poses, max_diff_s, t_offset_est_gt_s, min_matches)
         raise VimuError(
             f"only {ref_m.num_poses} of {est.num_poses} poses match the ground truth within "
-            f"{max_diff_s} s, need >= {min_matches} ({span}); check the clocks or raise --max-diff",
+            f"{max_diff_s} s, need >= {min_matches}: {advice}",
             source=est_source,
             field="timestamp",
         )
     return AssociatedPair(ref_m, est_m, ref.num_poses, est.num_poses, max_diff_s, t_offset_est_gt_s)
+
+
+def match_advice(
+    ref: PoseTrajectory3D,
+    est: PoseTrajectory3D,
+    n_matched: int,
+    max_diff_s: float,
+    t_offset_est_gt_s: float,
+    min_matches: int = MIN_MATCHES,
+) -> str:
+    """What the count of matched poses says, and what would raise it.
+
+    Three causes are told apart from the stamps (s): every pose of the sparser trajectory matched
+    (too few poses: only a longer run helps), the estimate lies outside the ground truth's time
+    span (a clock offset: ``--t-offset``), or its stamps fall between the ground truth's (the
+    ``--max-diff`` that would match ``min_matches`` poses is computed).
+    """
+    t_est = est.timestamps + t_offset_est_gt_s
+    t_ref = ref.timestamps
+    n_sparse = min(est.num_poses, ref.num_poses)
+    span = f"estimate {t_est[0]:.3f}..{t_est[-1]:.3f} s, ground truth {t_ref[0]:.3f}..{t_ref[-1]:.3f} s" + (
+        f" with --t-offset {t_offset_est_gt_s:g}" if t_offset_est_gt_s else ""
+    )
+    if n_matched >= n_sparse:
+        who, t = ("estimated", t_est) if est.num_poses <= ref.num_poses else ("ground-truth", t_ref)
+        return (
+            f"all {n_sparse} {who} poses matched, so --max-diff would not help; the {who} trajectory "
+            f"holds too few poses ({n_sparse} over {t[-1] - t[0]:.1f} s): evaluate a longer run"
+        )
+    inside = int(np.count_nonzero((t_est >= t_ref[0] - max_diff_s) & (t_est <= t_ref[-1] + max_diff_s)))
+    if inside < min_matches:
+        return (
+            f"{inside} of {est.num_poses} estimated poses fall within the ground truth's time span "
+            f"({span}): the clocks differ; pass --t-offset (t_gt = t_est + S), "
+            f"e.g. {t_ref[0] - est.timestamps[0]:.3f} to start both together"
+        )
+    # Distance of every estimated stamp to its nearest ground-truth stamp.
+    k = np.clip(np.searchsorted(t_ref, t_est), 1, t_ref.size - 1)
+    nearest = np.minimum(np.abs(t_est - t_ref[k - 1]), np.abs(t_ref[k] - t_est))
+    need = float(np.sort(nearest)[min_matches - 1])
+    return (
+        f"{inside} estimated poses lie within the ground truth's span but their stamps fall between its "
+        f"poses (nearest ground-truth stamp: median {np.median(nearest):.3g} s away); --max-diff "
+        f"{need * 1.01:.3g} would match at least {min_matches} ({span})"
+    )

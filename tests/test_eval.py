@@ -249,8 +249,14 @@ def test_short_path_skips_long_rpe_with_a_note(gt, tmp_path):
         tmp_path, gt_source="gt.tum", gt_xyz=gt.positions_xyz, evaluations=[ev], deltas_m=(1, 5, 10)
     )
     row = next(line for line in files.report_md.read_text().splitlines() if line.startswith("| short |"))
-    assert row.endswith("| n/a | n/a |")
-    assert "RPE 10 m: no pose pair" in files.report_md.read_text()
+    # RPE 10 m is withheld with its reason; so are the percentages of a path this short (< 10 m).
+    assert row.endswith("| —² | —² | —¹ | —¹ |") and row.split(" | ")[3] == "—¹"
+    md = files.report_md.read_text()
+    assert (
+        "¹ the matched ground-truth path is 8.04 m, shorter than 10 m" in md
+        and "² no pose pair 10 m apart" in md
+    )
+    assert "RPE 10 m: no pose pair" in md
     assert json.loads(files.metrics_json.read_text())["configurations"][0]["rpe"][2]["trans_m"] is None
 
 

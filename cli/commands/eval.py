@@ -23,20 +23,37 @@ def register(subparsers) -> None:
         description=(
             "Associate each RUN_DIR/trajectory.tum with the ground truth, align it, and compute "
             "APE/ATE and RPE with evo (the same numbers as evo_ape/evo_rpe with --all_pairs "
-            "--pairs_from_reference). Writes metrics.json, report.md, PNG plots and a "
-            "self-contained report.html to REPORT_DIR."
+            "--pairs_from_reference) and KITTI-style errors over 10-50%% of the path. Writes "
+            "metrics.json, report.md, report.html (self-contained), PNG plots, table.csv, table.tex "
+            "and the aligned trajectories (TUM) to REPORT_DIR."
         ),
     )
     p.add_argument("--gt", required=True, metavar="GT", help="ground truth, TUM file (t x y z qx qy qz qw)")
+    p.add_argument(
+        "--gt-frame",
+        default=None,
+        metavar="FRAME",
+        help="the ground truth's frame (body, device, ...) when its dataset does not say it "
+        "(default: from the dataset; MagPIE's Tango ground truth is 'device')",
+    )
+    p.add_argument(
+        "--gt-extrinsic",
+        default=None,
+        metavar="YAML",
+        help="rotation body -> ground-truth frame: a YAML with R_body_gt (and p_body_gt), or the "
+        "output of `vimu align-gt --calib CHAIN --out YAML`; applied to estimates of another frame",
+    )
     p.add_argument(
         "run_dirs", nargs="+", metavar="RUN_DIR", help="run folder holding trajectory.tum (or a TUM file)"
     )
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="folder for the report")
     p.add_argument(
         "--align",
-        choices=["se3", "sim3", "posyaw", "none"],
-        default="se3",
-        help="alignment to ground truth (default se3; posyaw = translation + yaw, for VIO)",
+        choices=["posyaw", "se3", "sim3", "origin", "none"],
+        default="posyaw",
+        help="alignment to ground truth: posyaw = translation + yaw, the 4 unobservable degrees of "
+        "freedom of VIO (default); se3; sim3 (+ scale); origin = first pose onto the ground truth's "
+        "(evo's --align_origin); none",
     )
     p.add_argument(
         "--max-diff",
@@ -60,11 +77,13 @@ def register(subparsers) -> None:
         metavar="D[,D...]",
         help="RPE travelled distances, m (default 1,5,10)",
     )
+    p.add_argument("--wide", action="store_true", help="print every column (default: fit 100 columns)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from vimu.eval import evaluate_runs
+    from vimu.eval.compare import evaluate_runs, terminal_table
     from vimu.runs import read_run, vision_summary
 
     result = evaluate_runs(
@@ -75,8 +94,14 @@ def run(args: argparse.Namespace) -> int:
         max_diff_s=args.max_diff,
         t_offset_s=args.t_offset,
         deltas_m=args.delta,
+        gt_frame=args.gt_frame,
+        gt_extrinsic=args.gt_extrinsic,
+        progress=not args.no_progress,
     )
-    print(result.table)
+    if args.wide:
+        print(terminal_table([e.metrics for e in result.evaluations], args.delta, wide=True))
+    else:
+        print(result.table)
     for run_dir in args.run_dirs:
         run = read_run(run_dir)
         print(f"{run.label}: {vision_summary(run)}")
