@@ -96,7 +96,7 @@ def ground_truth_frame(gt_path: str | PathLike) -> tuple[str, str]:
     path = Path(gt_path).resolve()
     folder = path.parent
     if path.name in ("gt.txt", "tango_start.csv", "tango_area.csv") and "magpie" in detected_formats(folder):
-        return "device", "MagPIE's ground truth is the Tango phone's device frame, not the rig body"
+        return "device", "MagPIE's gt.txt and Tango CSVs hold the pose of the Tango phone on the robot"
     if folder.name == "state_groundtruth_estimate0" and folder.parent.name == "mav0":
         body_yaml = folder.parent / "body.yaml"
         frame = "body"

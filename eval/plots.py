@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from vimu.eval.metrics import Evaluation
 
-DPI = 120
+DPI = 100
 _MEDIAN = {"color": "k", "linewidth": 2.0}
 
 

@@ -190,11 +190,12 @@ def text_table(
     out = [fmt[0], "-" * len(fmt[0])] + fmt[1:]
     wrap = max_width or 10_000
     if keep < len(header):
-        more = f"({len(header) - keep} more columns: {', '.join(header[keep:])}; see --wide, table.csv, report.html)"
-        out += textwrap.wrap(more, width=wrap, subsequent_indent="  ")
+        dropped = ", ".join(header[keep:])
+        more = f"({len(header) - keep} more columns: {dropped}; see --wide, table.csv, report.html)"
+        out += textwrap.wrap(more, width=wrap, subsequent_indent="  ", break_on_hyphens=False)
     # A footnote whose cell was dropped is kept: it still explains the JSON.
     for n in notes:
-        out += textwrap.wrap(n, width=wrap, subsequent_indent="  ")
+        out += textwrap.wrap(n, width=wrap, subsequent_indent="  ", break_on_hyphens=False)
     return "\n".join(out)
 
 

@@ -72,19 +72,15 @@ def associate(
     """Associate stamps exactly as ``evo_ape``/``evo_rpe`` do (``traj_ref.sync_with(traj_est)``).
 
     ``t_offset_est_gt_s`` [s] is the estimate's clock offset, ``t_gt = t_est + offset``
-    (evo's ``--t_offset``). Raises :class:`VimuError` naming the estimate when no stamps overlap within
-    ``max_diff_s`` [s], or fewer than ``min_matches`` poses match.
+    (evo's ``--t_offset``). Raises :class:`VimuError` naming the estimate when fewer than
+    ``min_matches`` poses match within ``max_diff_s`` [s], with :func:`match_advice`.
     """
-    span = (
-        f"estimate {est.timestamps[0]:.3f}..{est.timestamps[-1]:.3f} s, "
-        f"ground truth {ref.timestamps[0]:.3f}..{ref.timestamps[-1]:.3f} s ({ref_source})"
-    )
     try:
         ref_m, est_m = sync.associate_trajectories(ref, est, max_diff=max_diff_s, offset_2=t_offset_est_gt_s)
     except sync.SyncException as err:
+        advice = match_advice(ref, est, 0, max_diff_s, t_offset_est_gt_s, min_matches)
         raise VimuError(
-            f"no stamps overlap with the ground truth within {max_diff_s} s with clock offset "
-            f"{t_offset_est_gt_s} s ({span})",
+            f"no stamps match the ground truth within {max_diff_s} s ({ref_source}): {advice}",
             source=est_source,
             field="timestamp",
         ) from err

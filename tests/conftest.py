@@ -48,3 +48,47 @@ def hallway_20s():
             syn.sequence, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration"
         )
     return syn, source
+
+
+@pytest.fixture(scope="session")
+def _browser_session():
+    """One headless Debian chromium (chromium-driver, selenium) per test process; in CI (CI=true)
+    the browser must be there, elsewhere the browser tests skip with the reason."""
+    import shutil
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    driver = shutil.which("chromedriver")
+    if not (chromium and driver):
+        reason = "chromium and chromium-driver are not installed (apt-get install chromium chromium-driver)"
+        if os.environ.get("CI"):
+            pytest.fail(f"in CI the browser test must run: {reason}")
+        pytest.skip(reason)
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = chromium
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
+        opts.add_argument(arg)
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
+    browser = webdriver.Chrome(service=Service(driver), options=opts)
+    yield browser
+    browser.quit()
+
+
+@pytest.fixture
+def browser(_browser_session):
+    """The session's browser with its console and network logs emptied for this test."""
+    _browser_session.get_log("browser")
+    _browser_session.get_log("performance")
+    return _browser_session
+
+
+@pytest.fixture
+def artifacts(request) -> Path:
+    """A folder kept after the test for what people look at (screenshots): VIMU_TEST_ARTIFACTS, else
+    test-artifacts/ in the checkout, one subfolder per test."""
+    root = Path(os.environ.get("VIMU_TEST_ARTIFACTS", Path(__file__).resolve().parents[1] / "test-artifacts"))
+    path = root / request.node.name.replace("/", "_")
+    path.mkdir(parents=True, exist_ok=True)
+    return path

@@ -20,7 +20,7 @@ from vimu.core.errors import VimuError
 from vimu.core.sequence import PoseTrajectory
 from vimu.eval.align import Alignment, align, umeyama_posyaw
 from vimu.eval.metrics import evaluate
-from vimu.eval.report import write_report
+from vimu.eval.report import PLOT_FILES, write_report
 from vimu.eval.runs import load_runs, read_tum, run_label
 from vimu.eval.trajectory import to_evo
 
@@ -198,7 +198,7 @@ def test_clock_offset_is_applied_as_evo_does(gt):
     on_clock = evaluate(gt, traj(T_VIO, xyz, R), label="a").metrics
     # The same estimate stamped on a clock 1000 s behind: t_gt = t_est + 1000.
     late = traj(T_VIO - 1000.0, xyz, R)
-    with pytest.raises(VimuError, match="no stamps overlap"):
+    with pytest.raises(VimuError, match=r"no stamps match.*e\.g\. 999\.997 to start both together"):
         evaluate(gt, late, label="b")
     shifted = evaluate(gt, late, label="b", t_offset_est_gt_s=1000.0).metrics
     assert shifted.n_matched == on_clock.n_matched == len(T_VIO)
@@ -346,8 +346,8 @@ def test_report_compares_configurations_with_embedded_plots(drift_pair, tmp_path
     assert f"**{best['ape_trans_m']['rmse']:.4f}**" in md
     html = (out / "report.html").read_text()
     images = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
-    assert len(images) == 3
-    for name in ("trajectories_xy.png", "ape_over_time.png", "rpe_boxplots.png"):
+    assert len(images) == len(PLOT_FILES) == 8
+    for name in PLOT_FILES.values():
         png = (out / name).read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
         assert base64.b64encode(png).decode() in images
@@ -392,7 +392,9 @@ def test_missing_trajectory_names_the_file(drift_pair, tmp_path):
 
 def test_no_overlapping_stamps(gt, tmp_path):
     path = write_tum(tmp_path / "late.tum", T_EST + 1000.0, *ground_robot(T_EST - T0))
-    with pytest.raises(VimuError, match=r"late\.tum.*no stamps overlap"):
+    with pytest.raises(
+        VimuError, match=r"late\.tum.*no stamps match.*0 of 1200 .* the clocks differ; pass --t-offset"
+    ):
         evaluate(gt, read_tum(path), label="late", est_source=str(path))
 
 

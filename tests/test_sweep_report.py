@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -113,56 +112,34 @@ def test_statistics_over_seeds_and_paired_comparison(tmp_path):
     assert "imu3 $\\cdot$ none" in files.summary_tex.read_text()
 
 
-def _browser():
-    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    driver = shutil.which("chromedriver")
-    if not (chromium and driver):
-        reason = "chromium and chromium-driver are not installed (apt-get install chromium chromium-driver)"
-        if os.environ.get("CI"):
-            pytest.fail(f"in CI the browser test must run: {reason}")
-        pytest.skip(reason)
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = chromium
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
-        opts.add_argument(arg)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
-    return webdriver.Chrome(service=Service(driver), options=opts)
-
-
-def test_sweep_report_in_a_real_browser(tmp_path):
+def test_sweep_report_in_a_real_browser(tmp_path, browser):
     index = fake_sweep(tmp_path)
     files = write_summary(summarize(index, tmp_path), tmp_path, command="vimu sweep sweep.yaml --out DIR")
     artifacts = Path(os.environ.get("VIMU_TEST_ARTIFACTS", ROOT / "test-artifacts")) / "sweep-report"
     artifacts.mkdir(parents=True, exist_ok=True)
-    driver = _browser()
-    try:
-        for width in (1400, 800):
-            driver.set_window_size(width, 1000)
-            driver.get(files.report_html.as_uri())
-            images = driver.execute_script(
-                "return Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth]);"
-            )
-            assert len(images) == 2
-            assert all(ok and w > 0 for _, ok, w in images), images
-            scroll = driver.execute_script(
-                "return [document.documentElement.scrollWidth, document.documentElement.clientWidth];"
-            )
-            assert scroll[0] <= scroll[1], f"horizontal scroll at {width} px: {scroll}"
-            assert driver.find_element("tag name", "h1").text == "Sweep: report-test"
-            assert "killed by SIGSEGV" in driver.page_source
-            driver.save_screenshot(str(artifacts / f"report-{width}.png"))
-        errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
-        assert not errors, errors
-        urls = []
-        for entry in driver.get_log("performance"):
-            msg = json.loads(entry["message"])["message"]
-            if msg["method"] == "Network.requestWillBeSent":
-                urls.append(msg["params"]["request"]["url"])
-        assert urls, "no request recorded: the performance log is not working"
-        leaving = [u for u in urls if not u.startswith(("file://", "data:"))]
-        assert not leaving, leaving
-    finally:
-        driver.quit()
+    driver = browser  # the session's chromium (tests/conftest.py)
+    for width in (1400, 800):
+        driver.set_window_size(width, 1000)
+        driver.get(files.report_html.as_uri())
+        images = driver.execute_script(
+            "return Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth]);"
+        )
+        assert len(images) == 2
+        assert all(ok and w > 0 for _, ok, w in images), images
+        scroll = driver.execute_script(
+            "return [document.documentElement.scrollWidth, document.documentElement.clientWidth];"
+        )
+        assert scroll[0] <= scroll[1], f"horizontal scroll at {width} px: {scroll}"
+        assert driver.find_element("tag name", "h1").text == "Sweep: report-test"
+        assert "killed by SIGSEGV" in driver.page_source
+        driver.save_screenshot(str(artifacts / f"report-{width}.png"))
+    errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+    assert not errors, errors
+    urls = []
+    for entry in driver.get_log("performance"):
+        msg = json.loads(entry["message"])["message"]
+        if msg["method"] == "Network.requestWillBeSent":
+            urls.append(msg["params"]["request"]["url"])
+    assert urls, "no request recorded: the performance log is not working"
+    leaving = [u for u in urls if not u.startswith(("file://", "data:"))]
+    assert not leaving, leaving

@@ -105,5 +105,7 @@ def run(args: argparse.Namespace) -> int:
     for run_dir in args.run_dirs:
         run = read_run(run_dir)
         print(f"{run.label}: {vision_summary(run)}")
-    print(f"report: {result.files.report_html}  (metrics: {result.files.metrics_json})")
+    # Paths on lines of their own: a long folder name must not widen the table's lines.
+    print(f"report: {result.files.report_html}")
+    print(f"metrics: {result.files.metrics_json}")
     return 0
