@@ -28,6 +28,11 @@ def _colors(n: int) -> list:
     return [cycle[k % 10] for k in range(n)]
 
 
+def _short(label: str, width: int = 18) -> str:
+    """A tick label short enough not to crowd the axes (the legend and tables keep the full one)."""
+    return label if len(label) <= width else label[: width - 1] + "…"
+
+
 def _figure(width: float, height: float) -> Figure:
     return Figure(figsize=(width, height), layout="constrained")
 
@@ -87,7 +92,7 @@ def plot_error_map(gt_xyz: np.ndarray, evaluations: Sequence[Evaluation], path: 
         ax.add_collection(line)
         ax.autoscale()
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(ev.metrics.label, fontsize=10)
+        ax.set_title(_short(ev.metrics.label, 60), fontsize=10)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.grid(True, alpha=0.3)
@@ -242,7 +247,7 @@ def plot_rpe_boxplots(
                 text = "frames differ:\nnot comparable" if withheld else "no pairs"
                 ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes)
             ax.set_xticks(range(1, len(labels) + 1))
-            ax.set_xticklabels(labels, rotation=30, ha="right", fontsize=8)
+            ax.set_xticklabels([_short(label) for label in labels], rotation=30, ha="right", fontsize=8)
             ax.set_xlim(0.4, len(labels) + 0.6)
             ax.grid(True, axis="y", alpha=0.3)
             kind = "translation" if row == 0 else "rotation"

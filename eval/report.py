@@ -555,18 +555,19 @@ def _html(
     )
     if command:
         parts.append(f"<p>Produced by: <code>{html.escape(command)}</code></p>")
-    # Tables wrap inside the page (fixed layout, breakable cells) so no width needs sideways scroll.
+    # Tables wrap inside the page so no width needs sideways scroll: numbers stay whole, headers
+    # wrap at spaces, labels and text anywhere.
     style = (
         "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
-        "table{border-collapse:collapse;font-size:0.85em;width:100%;table-layout:fixed;margin:0.5em 0}"
-        "th,td{border:1px solid #bbb;padding:0.25em 0.35em;text-align:right;overflow-wrap:anywhere;"
-        "vertical-align:top}"
-        "th:first-child,td:first-child{text-align:left}th{background:#eee;font-weight:600}"
-        "table.info td,table.info th{text-align:left}"
+        "table{border-collapse:collapse;font-size:0.85em;width:100%;margin:0.5em 0}"
+        "th,td{border:1px solid #bbb;padding:0.25em 0.35em;text-align:right;vertical-align:top}"
+        "td{white-space:nowrap}th{overflow-wrap:break-word;background:#eee;font-weight:600}"
+        "th:first-child,td:first-child{text-align:left}td:first-child{white-space:normal;overflow-wrap:anywhere}"
+        "table.info td{white-space:normal;overflow-wrap:anywhere}table.info td,table.info th{text-align:left}"
         "code{overflow-wrap:anywhere}"
         "img{max-width:100%;height:auto}figure{margin:1.5em 0}figcaption{color:#555}"
         "ol.footnotes{font-size:0.85em;color:#444}"
-        "@media (max-width:900px){table{font-size:0.72em}th,td{padding:0.2em}}"
+        "@media (max-width:900px){body{padding:0 0.5em}table{font-size:0.7em}th,td{padding:0.2em}}"
     )
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'

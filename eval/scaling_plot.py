@@ -114,20 +114,32 @@ def _virtual(study: ScalingStudy) -> list[StudyRow]:
 
 
 def plot_scaling(study: ScalingStudy, path: str | PathLike) -> Path:
+    """Write :func:`scaling_figure` as PNG to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scaling_figure(study).savefig(path, dpi=DPI)
+    return path
+
+
+def scaling_figure(study: ScalingStudy) -> Figure:
     """Figure 1: fitted (markers, per-axis range as error bar) and predicted noise of the virtual IMU
-    against N for each quantity; 1/√N from N = 1; single MEMS and tactical IMU as lines."""
+    against N for each quantity, upper bounds (open downward triangles) where no axis identified the
+    term; 1/√N from N = 1; single MEMS and tactical IMU as lines. The N axis has a tick at every
+    integer."""
     rows = _virtual(study)
     mems = next(r for r in study.rows if r.kind == "mems")
     tactical = next(r for r in study.rows if r.kind == "tactical")
     ns = np.array([r.n_imus for r in rows], dtype=float)
-    fig = Figure(figsize=(11, 8))
+    fig = Figure(figsize=(11, 8.8), layout="constrained")
     axes = fig.subplots(2, 2).ravel()
     for ax, q in zip(axes, _ORDER, strict=True):
         name, unit_paper, factor = PAPER_UNITS[q]
         fitted = np.array([r.fitted[q] for r in rows]) * factor
         mean = np.array([_mean(f) for f in fitted])
-        lo, hi = np.nanmin(fitted, axis=1), np.nanmax(fitted, axis=1)
         ok = np.isfinite(mean)
+        # Axis range of the identified rows only (an all-NaN row has none).
+        lo, hi = np.full_like(mean, np.nan), np.full_like(mean, np.nan)
+        lo[ok], hi[ok] = np.nanmin(fitted[ok], axis=1), np.nanmax(fitted[ok], axis=1)
         ax.errorbar(
             ns[ok],
             mean[ok],
@@ -138,6 +150,19 @@ def plot_scaling(study: ScalingStudy, path: str | PathLike) -> Path:
             capsize=2,
             label="virtual IMU, fitted (axis mean, range)",
         )
+        # Not identified on any axis: the fit's upper bound, drawn as a bound (a downward marker).
+        upper = np.array([np.nanmax(r.upper[q]) if np.isfinite(r.upper[q]).any() else np.nan for r in rows])
+        bound = ~ok & np.isfinite(upper)
+        if bound.any():
+            ax.plot(
+                ns[bound],
+                upper[bound] * factor,
+                "v",
+                mfc="none",
+                color="C0",
+                ms=7,
+                label="virtual IMU, not identified: upper bound",
+            )
         pred = [np.mean(r.predicted[q]) if r.predicted is not None else _mean(r.fitted[q]) for r in rows]
         ax.plot(
             ns, np.array(pred) * factor, "s", mfc="none", color="C1", ms=6, label="predicted from member fits"
@@ -154,22 +179,26 @@ def plot_scaling(study: ScalingStudy, path: str | PathLike) -> Path:
         ax.plot(ns, injected, "-", color="C2", lw=0.8, label="injected noise through the fusion map")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ticks = [n for n in (1, 2, 4, 8, 16, 32) if ns.min() <= n <= ns.max()]
-        ax.set_xticks(ticks, [str(n) for n in ticks])
+        # A tick at every N; on the log axis labels above 10 would collide, so there only every
+        # fourth and the last are labelled.
+        ticks = list(range(int(ns.min()), int(ns.max()) + 1))
+        shown = [str(n) if n <= 10 or n % 4 == 0 or n == ticks[-1] else "" for n in ticks]
+        ax.set_xticks(ticks, shown, fontsize=8)
         ax.xaxis.set_minor_locator(NullLocator())
         ax.set_xlabel("number of MEMS IMUs N")
         ax.set_ylabel(f"{name} [{unit_paper}]")
         ax.set_title(name, fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
     cfg = study.config
     fig.suptitle(
         f"Virtual IMU noise vs N ({cfg['layout']} layout, {cfg['mems_preset']} vs {cfg['tactical_preset']}, "
         f"{cfg['duration_s']:g} s static, seed {cfg['seed']})",
         fontsize=11,
     )
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    return path
+    # One legend for the four panels, below them, so it covers no data.
+    entries: dict[str, object] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            entries.setdefault(label, handle)
+    fig.legend(entries.values(), entries.keys(), loc="outside lower center", ncols=3, fontsize=8)
+    return fig

@@ -223,6 +223,11 @@ def test_rpe_over_distance_on_straight_path_with_scale_error():
         assert r.trans_m.median == pytest.approx(0.02 * r.delta_m, abs=0.02 * 0.026)
         assert r.trans_m.max <= 0.02 * (r.delta_m + 0.026)
         assert r.trans_m.min >= 0.02 * (0.9 * r.delta_m - 1e-6)
+    # KITTI-style: segments of 10..50 % of the 29.95 m path; every pair's error is 2 % of its own
+    # length, which is Δ or (near the end) down to 0.9 Δ: 2 % of Δ at most, 1.8 % at least.
+    assert [s.length_m for s in m.segments] == [3.0, 6.0, 9.0, 12.0, 15.0]
+    for s in m.segments:
+        assert 1.8 - 1e-9 <= s.trans_pct <= 2.0 * (1 + 0.026 / s.length_m) and s.rot_deg_per_100m < 1e-9
         assert r.rot_rad.max < 1e-12
 
 

@@ -109,3 +109,23 @@ def test_cli_writes_table_and_figure(tmp_path, capsys):
     assert (tmp_path / "scaling.png").stat().st_size > 20_000
     assert main(["study", "scaling", "--n", "0..3", "--out", str(tmp_path)]) == 2
     assert "N values must be >= 1" in capsys.readouterr().err
+
+
+def test_figure_ticks_every_n_and_marks_upper_bounds(study):
+    from vimu.eval.scaling_plot import _ORDER, scaling_figure
+
+    fig = scaling_figure(study)
+    virtual = [r for r in study.rows if r.kind == "virtual"]
+    n_bounds = 0
+    for ax, q in zip(fig.axes[:4], _ORDER, strict=True):
+        assert [int(t) for t in ax.get_xticks()] == list(range(1, 19))
+        unidentified = [
+            r for r in virtual if not np.isfinite(r.fitted[q]).any() and np.isfinite(r.upper[q]).any()
+        ]
+        bounds = [line for line in ax.get_lines() if line.get_marker() == "v"]
+        assert sum(len(line.get_xdata()) for line in bounds) == len(unidentified)
+        n_bounds += len(unidentified)
+    # The 600 s record leaves some random walks unidentified: the figure draws them as bounds.
+    assert n_bounds > 0
+    # One legend, outside the panels.
+    assert len(fig.legends) == 1 and all(ax.get_legend() is None for ax in fig.axes)
