@@ -260,7 +260,7 @@ def plot_rpe_boxplots(
 
 def plot_segments(evaluations: Sequence[Evaluation], path: str | PathLike) -> Path:
     """KITTI-style error against segment length: translation [%] and rotation [deg/100 m], the
-    mean over pairs (markers) with the interquartile range (bars)."""
+    mean over pairs (markers) with the interquartile range (band)."""
     fig = _figure(9, 6.5)
     ax_t, ax_r = fig.subplots(2, 1, sharex=True)
     any_data = False
@@ -275,16 +275,10 @@ def plot_segments(evaluations: Sequence[Evaluation], path: str | PathLike) -> Pa
             q1 = np.array([np.percentile(v, 25) for v in values])
             q3 = np.array([np.percentile(v, 75) for v in values])
             label = ev.metrics.label if ax is ax_t else None
-            ax.errorbar(
-                lengths,
-                mean,
-                yerr=[mean - q1, q3 - mean],
-                fmt="o-",
-                color=color,
-                ms=4,
-                capsize=3,
-                label=label,
-            )
+            # The mean (KITTI's figure, the table's) may lie outside the quartiles of a skewed
+            # distribution, so the interquartile range is a band, not an error bar about the mean.
+            ax.fill_between(lengths, q1, q3, color=color, alpha=0.2, lw=0)
+            ax.plot(lengths, mean, "o-", color=color, ms=4, label=label)
     if not any_data:
         reasons = {ev.metrics.pct_note or ev.metrics.frames.get("note", "") for ev in evaluations} - {""}
         ax_t.text(
@@ -299,7 +293,7 @@ def plot_segments(evaluations: Sequence[Evaluation], path: str | PathLike) -> Pa
     ax_t.set_ylabel("translation error [%]")
     ax_r.set_ylabel("rotation error [deg/100 m]")
     ax_r.set_xlabel("segment length [m] (10–50 % of the matched path)")
-    ax_t.set_title("KITTI-style relative error (mean, interquartile range)")
+    ax_t.set_title("KITTI-style relative error (mean; band: interquartile range)")
     for ax in (ax_t, ax_r):
         ax.grid(True, alpha=0.3)
         ax.set_ylim(bottom=0.0)
