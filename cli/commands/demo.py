@@ -4,7 +4,7 @@
    Kalibr chain + TUM ground truth);
 2. write one run configuration per IMU source to ``OUT/configs`` (re-run any of them with
    ``vimu run``) and run VIO with each on the same images into ``OUT/runs``;
-3. evaluate both against the ground truth (``vimu eval``: SE(3)-aligned ATE, RPE) into
+3. evaluate both against the ground truth (``vimu eval``: position + yaw aligned ATE, RPE) into
    ``OUT/report`` and print the comparison table.
 """
 

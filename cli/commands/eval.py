@@ -23,7 +23,7 @@ def register(subparsers) -> None:
         description=(
             "Associate each RUN_DIR/trajectory.tum with the ground truth, align it, and compute "
             "APE/ATE and RPE with evo (the same numbers as evo_ape/evo_rpe with --all_pairs "
-            "--pairs_from_reference) and KITTI-style errors over 10-50%% of the path. Writes "
+            "--pairs_from_reference) and KITTI-style errors over 10-50 % of the path. Writes "
             "metrics.json, report.md, report.html (self-contained), PNG plots, table.csv, table.tex "
             "and the aligned trajectories (TUM) to REPORT_DIR."
         ),
