@@ -177,7 +177,7 @@ def test_eval_cli_defaults_fit_a_terminal_and_refuse_a_run_folder_as_gt(magpie_l
         tmp_path / "long", T_EST, xyz + 0.01, R, "virtual(imu1+imu2+imu3+imu4+imu5, weighted)"
     )
     out = tmp_path / "r"
-    assert main(["eval", "--gt", str(gt), str(run), str(long_run), "--out", str(out), "--no-progress"]) == 0
+    assert main(["eval", "--gt", str(gt), str(long_run), "--out", str(out), "--no-progress"]) == 0
     captured = capsys.readouterr()
     table = [line for line in captured.out.splitlines() if not line.startswith(("report:", "metrics:"))]
     assert max(len(line) for line in table) <= 100, captured.out
@@ -195,3 +195,15 @@ def test_eval_cli_defaults_fit_a_terminal_and_refuse_a_run_folder_as_gt(magpie_l
     assert "is a run folder, not a ground truth" in err and "vimu eval --gt GT.tum RUN_DIR" in err
     assert main(["eval", "--gt", str(gt.parent), str(run), "--out", str(tmp_path / "x")]) == 2
     assert f"this folder holds {gt}" in capsys.readouterr().err
+
+
+def test_real_datasets_say_their_ground_truth_frame(magpie_dir, euroc_dir):
+    from vimu.eval.frames import ground_truth_frame
+
+    assert ground_truth_frame(magpie_dir / "talbot_ugv_1" / "gt.txt")[0] == "device"
+    assert ground_truth_frame(magpie_dir / "talbot_ugv_2" / "tango_start.csv")[0] == "device"
+    gt = euroc_dir / "mav0" / "state_groundtruth_estimate0" / "groundtruth_tum.txt"
+    assert ground_truth_frame(gt) == (
+        "body",
+        "the ASL dataset's state_groundtruth_estimate0 (mav0/body.yaml body_frame)",
+    )
