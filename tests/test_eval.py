@@ -472,3 +472,22 @@ def test_cli_turns_bad_input_into_one_line_and_exit_2(drift_pair, tmp_path, caps
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert err.count("\n") == 0 and err.startswith("vimu eval: error:") and "nan_run/trajectory.tum" in err
+
+
+def test_rpe_pairs_are_evos_pairs_on_paths_with_standing_stretches():
+    from evo.core import filters
+
+    from vimu.eval.metrics import pairs_by_path
+
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        n = int(rng.integers(5, 400))
+        # Steps of random length, a third of them zero (standing): ties and runs of equal distance.
+        steps = rng.exponential(0.05, (n, 3)) * (rng.random((n, 1)) > 0.3)
+        xyz = np.cumsum(steps, axis=0)
+        poses = [np.block([[np.eye(3), p[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]) for p in xyz]
+        for delta in (0.05, 0.5, 2.0):
+            i, j = pairs_by_path(xyz, delta, 0.1 * delta)
+            assert list(zip(i.tolist(), j.tolist(), strict=True)) == filters.filter_pairs_by_path(
+                poses, delta, 0.1 * delta, all_pairs=True
+            )
