@@ -184,6 +184,9 @@ def test_eval_cli_defaults_fit_a_terminal_and_refuse_a_run_folder_as_gt(magpie_l
     assert "more columns" in captured.out and "--wide" in captured.out and "evaluating" not in captured.err
     summary = json.loads((out / "metrics.json").read_text())
     assert summary["alignment"] == "posyaw"  # the default
+    # The report says why the rotation cells are dashes, as the terminal does.
+    html = (out / "report.html").read_text()
+    assert "rotation between them is not known" in html and "<td>—¹</td>" in html
     # Every column with --wide (the report's full header).
     wide = terminal_table([_evaluate(gt, run).metrics], [1.0, 5.0, 10.0], wide=True)
     assert "RPE 10 m rot RMSE [deg]" in wide and "KITTI r [deg/100 m]" in wide
@@ -207,3 +210,31 @@ def test_real_datasets_say_their_ground_truth_frame(magpie_dir, euroc_dir):
         "body",
         "the ASL dataset's state_groundtruth_estimate0 (mav0/body.yaml body_frame)",
     )
+
+
+def test_align_gt_output_gives_the_body_to_tango_rotation(magpie_dir, tmp_path, capsys):
+    """`--gt-extrinsic` from `vimu align-gt --calib` of imu3 on the real drive agrees with the
+    data README's rotation device → imu1 (quaternion ≈ (0.003, 0.719, −0.695, 0.003)), taken to
+    the body through each IMU's own Kalibr C_i_b."""
+    from vimu.datasets.kalibr import read_imu_chain
+
+    drive, chain = magpie_dir / "talbot_ugv_1", magpie_dir / "kalibr_imu_chain.yaml"
+    out = tmp_path / "align.yaml"
+    argv = [
+        "align-gt",
+        "--imu",
+        str(drive / "imu3.csv"),
+        "--gt",
+        str(drive / "gt.txt"),
+        "--calib",
+        str(chain),
+    ]
+    assert main([*argv, "--out", str(out)]) == 0
+    capsys.readouterr()
+    R_body_gt, p_body_gt, what = read_extrinsic(out)
+    expected = (
+        read_imu_chain(chain)["imu1"].R_imu_body.T @ Rot.from_quat([0.003, 0.719, -0.695, 0.003]).as_matrix()
+    )
+    assert np.degrees(Rot.from_matrix(R_body_gt.T @ expected).magnitude()) < 2.0
+    assert np.degrees(Rot.from_matrix(R_body_gt).magnitude()) > 150  # the mounting the ATE rotation measured
+    assert np.all(p_body_gt == 0) and "imu3" in what
