@@ -303,5 +303,6 @@ def plot_segments(evaluations: Sequence[Evaluation], path: str | PathLike) -> Pa
 
 def _save(fig: Figure, path: str | PathLike) -> Path:
     path = Path(path)
-    fig.savefig(path, dpi=DPI)
+    # A lighter zlib level: the plots are written on every evaluation, and size matters less.
+    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 3})
     return path
