@@ -15,7 +15,7 @@ A sweep file (YAML, docs/sweep.md)::
       perturb: [null, {camera_blackout: {start_s: 10, duration_s: 2}}]
       backend.lag_s: [2.0, 3.0]                           # any `vimu run --set` key
     zip: [[noise, backend.lag_s]]                         # these axes pair up; the rest multiply
-    eval: {align: se3, rpe_deltas_m: [1, 5, 10], max_diff_s: 0.01}
+    eval: {align: posyaw, rpe_deltas_m: [1, 5, 10], max_diff_s: 0.01}
     timeout_s: 3600                                       # per run
     memory_limit: 4GiB                                    # address space of each run's process
 
@@ -51,7 +51,7 @@ FIXED_AXES = ("dataset", "imu_source", "noise", "perturb")
 DATASET_RUN_KEYS = ("path", "format", "camera", "imu_chain")
 GENERATE_KEYS = ("imus", "singles", "subsets", "prefixes", "all")
 PERTURB_KEYS = ("name", "camera_blackout", "imu_fault", "calibration_error", "process_exit")
-EVAL_DEFAULTS: dict[str, Any] = {"align": "se3", "rpe_deltas_m": [1.0, 5.0, 10.0], "max_diff_s": 0.01}
+EVAL_DEFAULTS: dict[str, Any] = {"align": "posyaw", "rpe_deltas_m": [1.0, 5.0, 10.0], "max_diff_s": 0.01}
 ALIGNMENTS = ("se3", "sim3", "posyaw", "none")
 DEFAULT_TIMEOUT_S = 3600.0
 DEFAULT_MEMORY = "4GiB"
