@@ -23,7 +23,7 @@ recomputes it from the fitted model.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -34,6 +34,8 @@ from vimu.fusion.edf import edf_greenhall
 
 ONE_SIGMA = 0.6826894921370859  # erf(1/√2): the default ±1σ confidence level
 DEFAULT_JITTER_TOLERANCE = 0.05  # max |Δt − τ0| / τ0 before a record counts as non-uniform
+DEFAULT_MAX_GAPS = 20  # gaps a record may have and still be analysed segment by segment
+GAP_PERIODS = 1.5  # an interval longer than this many periods is a gap, not jitter
 _BLOCK = 8192  # phase path: samples per block; the three windows of X and the buffer stay in L2
 _DOT = 8192  # longest BLAS dot: OpenBLAS spreads longer ones over threads, up to 100× slower under load
 _CHUNK = 65536  # octave path, long lags: samples per octave per step; a, b and the scratch fit in L2
@@ -49,12 +51,18 @@ _MAX_CONDITION = 1e5  # octave sums: above it, recomputed from the phase
 class SamplingReport:
     """How uniform a record's time stamps are, and what was done about it.
 
-    All intervals in seconds; ``jitter_*`` are fractions of the nominal period.
-    ``n_gaps`` counts intervals longer than 1.5 nominal periods; ``n_missing`` the samples
-    those gaps imply. When ``resampled`` is true the record was linearly interpolated onto a
-    uniform grid: ``n_interpolated_in_gaps`` grid points fall inside gaps (pure interpolation,
-    no measurement within 1.5 periods), which biases the short-τ ADEV low in proportion to
-    the fraction ``interpolated_fraction``.
+    All intervals in seconds. An interval longer than ``GAP_PERIODS`` nominal periods is a
+    *gap* (samples missing); every other interval counts for the *jitter*: ``jitter_*`` are
+    |Δt − period| / period over those intervals only, so one missing stretch does not read as
+    jitter. ``gaps`` lists each gap as (start s after the first sample, length s); ``n_missing``
+    counts the samples the gaps imply.
+
+    A record is analysed as it is when its jitter is within ``tolerance``; with gaps too, it is
+    analysed segment by segment (``segmented``; ``segment_starts`` are the sample indices that
+    start a new gap-free segment). When ``resampled`` is true the record was linearly
+    interpolated onto a uniform grid instead: ``n_interpolated_in_gaps`` grid points fall inside
+    gaps (pure interpolation, no measurement within 1.5 periods), which biases the short-τ ADEV
+    low in proportion to the fraction ``interpolated_fraction``.
     """
 
     n_samples: int
@@ -70,9 +78,17 @@ class SamplingReport:
     max_gap_s: float
     tolerance: float
     uniform: bool
+    gaps: tuple[tuple[float, float], ...] = ()
+    segment_starts: tuple[int, ...] = ()
+    segmented: bool = False
     resampled: bool = False
     n_output: int | None = None
     n_interpolated_in_gaps: int = 0
+
+    @property
+    def jitter_ok(self) -> bool:
+        """The intervals that are not gaps are all within the tolerance."""
+        return self.jitter_max <= self.tolerance
 
     @property
     def interpolated_fraction(self) -> float:
@@ -80,15 +96,31 @@ class SamplingReport:
 
     def as_dict(self) -> dict:
         out = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        out["gaps"] = [{"start_s": t, "length_s": d} for t, d in self.gaps]
+        out["segment_starts"] = list(self.segment_starts)
         out["interpolated_fraction"] = self.interpolated_fraction
         return out
+
+    def gap_list(self, limit: int = 3) -> str:
+        """The first ``limit`` gaps as text: 'at 35.21 s for 100 ms, ...'."""
+        shown = ", ".join(f"at {t:.2f} s for {1e3 * d:.0f} ms" for t, d in self.gaps[:limit])
+        more = len(self.gaps) - limit
+        return shown + (f" and {more} more" if more > 0 else "")
 
     def summary(self) -> str:
         text = (
             f"{self.n_samples} samples at {self.rate_hz:.4g} Hz: jitter rms {100 * self.jitter_rms:.2f}% "
-            f"max {100 * self.jitter_max:.1f}% of the period, {self.n_gaps} gaps (longest "
-            f"{1e3 * self.max_gap_s:.1f} ms, ~{self.n_missing} samples missing)"
+            f"max {100 * self.jitter_max:.1f}% of the period (gaps excluded); "
         )
+        if self.n_gaps:
+            text += (
+                f"{self.n_gaps} gap{'s' if self.n_gaps > 1 else ''} "
+                f"({self.gap_list()}; ~{self.n_missing} samples missing)"
+            )
+        else:
+            text += "no gaps"
+        if self.segmented:
+            text += f"; analysed as {len(self.segment_starts) + 1} gap-free segments"
         if self.resampled:
             text += (
                 f"; resampled onto {self.n_output} uniform samples, {self.n_interpolated_in_gaps} "
@@ -105,6 +137,8 @@ class AllanResult:
     units (rad/s, m/s²). n_terms: (m,) number of overlapping second differences, N − 2m.
     alpha: (m, k) int noise exponent used for the EDF; edf: (m, k); ci_low, ci_high: (m, k)
     ADEV bounds at ``confidence``. ``duration_s`` = n/rate. ``source`` names the record in errors.
+    segment_lengths: samples in each gap-free segment of a record analysed segment by segment
+    (one entry, n, otherwise); the sums and degrees of freedom pool the segments.
     """
 
     taus: np.ndarray
@@ -121,10 +155,16 @@ class AllanResult:
     confidence: float = ONE_SIGMA
     sampling: SamplingReport | None = field(default=None, compare=False)
     source: str | None = None
+    segment_lengths: tuple[int, ...] = ()
 
     @property
     def duration_s(self) -> float:
         return self.n_samples / self.rate_hz
+
+    def edf_at(self, alpha: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """EDF of the estimate at averaging factors ``m`` for noise types ``alpha`` (broadcast):
+        independent segments add their degrees of freedom."""
+        return pooled_edf(alpha, m, self.segment_lengths or (self.n_samples,))
 
     def channel(self, name: str) -> int:
         try:
@@ -177,8 +217,9 @@ def check_sampling(
         gap = dt > 1.5 * median
         slots = (t.size - 1) + int(np.sum(np.rint(dt[gap] / median) - 1))
         period = float(t[-1] - t[0]) * 1e-9 / slots
-    rel = dt / period - 1.0
-    gaps = dt > 1.5 * period
+    gap = dt > GAP_PERIODS * period
+    rel = dt[~gap] / period - 1.0 if not gap.all() else np.zeros(1)
+    gap_rows = np.flatnonzero(gap)
     return SamplingReport(
         n_samples=int(t.shape[0]),
         rate_hz=1.0 / period,
@@ -188,11 +229,13 @@ def check_sampling(
         dt_max_s=float(dt.max()),
         jitter_rms=float(np.sqrt(np.mean(rel**2))),
         jitter_max=float(np.max(np.abs(rel))),
-        n_gaps=int(gaps.sum()),
-        n_missing=int(np.sum(np.rint(dt[gaps] / period) - 1)),
+        n_gaps=int(gap.sum()),
+        n_missing=int(np.sum(np.rint(dt[gap] / period) - 1)),
         max_gap_s=float(dt.max()),
         tolerance=tolerance,
-        uniform=bool(np.max(np.abs(rel)) <= tolerance),
+        uniform=bool(np.max(np.abs(rel)) <= tolerance and not gap.any()),
+        gaps=tuple((float((t[i] - t[0]) * 1e-9), float(dt[i])) for i in gap_rows),
+        segment_starts=tuple(int(i) + 1 for i in gap_rows),
     )
 
 
@@ -217,9 +260,10 @@ def resample_uniform(
         out[:, c] = np.interp(grid_rel, rel, data[:, c])
     # Grid points whose bracketing measurements are more than 1.5 periods apart.
     right = np.clip(np.searchsorted(rel, grid_rel, side="left"), 1, t.size - 1)
-    in_gap = (rel[right] - rel[right - 1]) > 1.5 * period_ns
+    in_gap = (rel[right] - rel[right - 1]) > GAP_PERIODS * period_ns
     fields = report.as_dict()
     fields.pop("interpolated_fraction")
+    fields.update(gaps=report.gaps, segment_starts=())  # the grid has no gaps
     fields.update(resampled=True, n_output=n_out, n_interpolated_in_gaps=int(in_gap.sum()))
     return grid, out, SamplingReport(**fields)
 
@@ -280,6 +324,27 @@ def averaging_factors(taus_s: np.ndarray, n_samples: int, rate_hz: float, source
             field="taus",
         )
     return np.unique(m)
+
+
+# --------------------------------------------------------------------------------------------
+# Segments
+
+
+def segment_lengths(n_samples: int, starts: tuple[int, ...] | list[int]) -> tuple[int, ...]:
+    """Lengths of the segments of a record of ``n_samples`` split before each index in ``starts``."""
+    edges = [0, *sorted(int(i) for i in starts), n_samples]
+    return tuple(b - a for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a)
+
+
+def pooled_edf(alpha: np.ndarray, m: np.ndarray, lengths: tuple[int, ...]) -> np.ndarray:
+    """Σ over segments of the Greenhall EDF, counting a segment only where m fits in it."""
+    alpha, m = np.broadcast_arrays(np.asarray(alpha), np.asarray(m))
+    total = np.zeros(alpha.shape)
+    for n in lengths:
+        fits = m <= max_averaging_factor(n)
+        if fits.any():
+            total[fits] += edf_greenhall(alpha[fits], m[fits], n + 1)
+    return total
 
 
 # --------------------------------------------------------------------------------------------
@@ -540,7 +605,12 @@ def _aligned(size: int, offset: int = 0, rows: int | None = None) -> np.ndarray:
 
 
 def overlapping_allan_variance(
-    y: np.ndarray, m: np.ndarray, *, channels: tuple[str, ...] | None = None, source: str | None = None
+    y: np.ndarray,
+    m: np.ndarray,
+    *,
+    channels: tuple[str, ...] | None = None,
+    source: str | None = None,
+    allow_constant: bool = False,
 ) -> np.ndarray:
     """σ²(m) of rate data ``y`` (n, k) for sorted unique averaging factors ``m``: (len(m), k), units y².
 
@@ -552,7 +622,8 @@ def overlapping_allan_variance(
     cache-sized blocks, for all τ. Memory: three float64 channel rows, 24 bytes a sample,
     plus ~1 MB of scratch (a second thread, summing another channel, measured slower on 2
     cores). A channel with NaN/inf or a constant one is refused, naming ``channels[c]`` and
-    ``source`` (the first such channel).
+    ``source`` (the first such channel); ``allow_constant`` lets a constant channel through
+    (a short segment of a quantized signal may be).
     """
     n, k = y.shape
     names = channels or tuple(f"ch{c}" for c in range(k))
@@ -578,7 +649,7 @@ def overlapping_allan_variance(
         # differences: the samples are looked at again only then.
         if not np.all(np.isfinite(sums)):
             raise _bad_channel(y[:, c], names[c], source)
-        if not sums.any() and np.all(y[:, c] == y[0, c]):
+        if not allow_constant and not sums.any() and np.all(y[:, c] == y[0, c]):
             raise _constant_channel(y[:, c], names[c], source)
         return sums
 
@@ -631,11 +702,15 @@ def allan_deviation(
     channels: tuple[str, ...] | None = None,
     source: str | None = None,
     sampling: SamplingReport | None = None,
+    segments: tuple[int, ...] | None = None,
 ) -> AllanResult:
     """Overlapping ADEV of a uniformly sampled record ``data`` (n,) or (n, k) at ``rate_hz``.
 
     ``taus`` (s) overrides the grid; each is rounded to a whole number of samples and must
-    leave at least two overlapping differences. NaN and constant channels are refused.
+    leave at least two overlapping differences (in the longest segment). NaN and constant
+    channels are refused. ``segments``: sample indices where a new gap-free segment starts
+    (the record is uniform within each, with unknown time between them); each τ pools the
+    second differences of every segment long enough for it.
     """
     y = np.asarray(data, dtype=float)
     if y.ndim == 1:
@@ -648,23 +723,45 @@ def allan_deviation(
         raise VimuError(f"{len(names)} channel names for {k} columns", source=source, field="channels")
     if not (np.isfinite(rate_hz) and rate_hz > 0):
         raise VimuError(f"rate must be a positive number of Hz, got {rate_hz}", source=source, field="rate")
-    if n < 3:
-        raise VimuError(f"need at least 3 samples, got {n}", source=source)
+    lengths = segment_lengths(n, segments or ())
+    if max(lengths) < 3:
+        raise VimuError(f"need at least 3 samples, got {max(lengths)}", source=source)
+    n_long = max(lengths)
     m = (
-        averaging_factors(taus, n, rate_hz, source)
+        averaging_factors(taus, n_long, rate_hz, source)
         if taus is not None
-        else tau_grid(n, rate_hz, grid=grid, per_decade=per_decade)
+        else tau_grid(n_long, rate_hz, grid=grid, per_decade=per_decade)
     )
-    adev = np.sqrt(overlapping_allan_variance(y, m, channels=names, source=source))
+    if len(lengths) == 1:
+        avar = overlapping_allan_variance(y, m, channels=names, source=source)
+        terms = n + 1 - 2 * m
+    else:
+        # Pool the squared second differences of every segment that holds 2m + 1 samples.
+        _validate(y, names, source)
+        sums = np.zeros((m.size, k))
+        terms = np.zeros(m.size, dtype=np.int64)
+        lo = 0
+        for size in lengths:
+            fits = m <= max_averaging_factor(size)
+            if fits.any():
+                part = overlapping_allan_variance(
+                    y[lo : lo + size], m[fits], channels=names, source=source, allow_constant=True
+                )
+                t = size + 1 - 2 * m[fits]
+                sums[fits] += part * (2.0 * m[fits, None] ** 2 * t[:, None])
+                terms[fits] += t
+            lo += size
+        avar = sums / (2.0 * m[:, None] ** 2 * terms[:, None])
+    adev = np.sqrt(avar)
     tau_s = m / rate_hz
     alpha = alpha_from_slope(tau_s, adev)
-    edf = edf_greenhall(alpha, m[:, None], n + 1)
+    edf = pooled_edf(alpha, m[:, None], lengths)
     low, high = chi2_interval(adev, edf, confidence)
     return AllanResult(
         taus=tau_s,
         m=m,
         adev=adev,
-        n_terms=n + 1 - 2 * m,
+        n_terms=terms,
         alpha=alpha,
         edf=edf,
         ci_low=low,
@@ -675,6 +772,7 @@ def allan_deviation(
         confidence=confidence,
         sampling=sampling,
         source=source,
+        segment_lengths=lengths,
     )
 
 
@@ -685,14 +783,18 @@ def uniform_record(
     rate_hz: float | None = None,
     tolerance: float = DEFAULT_JITTER_TOLERANCE,
     resample: bool = False,
+    max_gaps: int = DEFAULT_MAX_GAPS,
     channels: tuple[str, ...] | None = None,
     source: str | None = None,
 ) -> tuple[np.ndarray, SamplingReport]:
     """A time-stamped record (n,) + (n, k) as uniform samples (n', k) and its sampling report.
 
-    A record whose intervals stray more than ``tolerance`` from the nominal period is refused
-    with its jitter statistics, unless ``resample`` is set: then it is linearly interpolated
-    onto a uniform grid (see :func:`resample_uniform`) and the repair is in the report.
+    Jitter and gaps are told apart (see :class:`SamplingReport`). A record whose jitter is
+    within ``tolerance`` is taken as it is; if it has up to ``max_gaps`` gaps, the report says
+    it is to be analysed segment by segment (``segment_starts``). With ``resample`` set, a
+    record that is not uniform is linearly interpolated onto a uniform grid instead (see
+    :func:`resample_uniform`) and the repair is in the report. Any other record is refused,
+    naming its gaps and jitter and the option that would take it.
     """
     report = check_sampling(t_ns, rate_hz=rate_hz, tolerance=tolerance, source=source)
     y = np.asarray(data, dtype=float)
@@ -702,17 +804,27 @@ def uniform_record(
         raise VimuError(f"{report.n_samples} stamps for {y.shape[0]} samples", source=source)
     if report.uniform:
         return y, report
-    if not resample:
+    if resample:
+        _validate(y, tuple(channels or (f"ch{c}" for c in range(y.shape[1]))), source)
+        _, y, report = resample_uniform(t_ns, y, report)
+        return y, report
+    if report.jitter_ok and report.n_gaps <= max_gaps:
+        return y, replace(report, segmented=True)
+    if report.jitter_ok:
         raise VimuError(
-            f"non-uniform sampling: {report.summary()}; the tolerance is {100 * tolerance:.0f}% "
-            "of the period. Allan variance needs a uniform record: resample it (vimu allan "
-            "--resample) or raise the tolerance (--jitter-tolerance)",
+            f"{report.summary()}: more than {max_gaps} gaps to analyse segment by segment; "
+            f"allow them (vimu allan --max-gaps {report.n_gaps}) or interpolate across them "
+            "(vimu allan --resample)",
             source=source,
             field="t",
         )
-    _validate(y, tuple(channels or (f"ch{c}" for c in range(y.shape[1]))), source)
-    _, y, report = resample_uniform(t_ns, y, report)
-    return y, report
+    raise VimuError(
+        f"non-uniform sampling: {report.summary()}; the tolerance is {100 * tolerance:.0f}% "
+        "of the period. Allan variance needs a uniform record: resample it (vimu allan "
+        "--resample) or raise the tolerance (--jitter-tolerance)",
+        source=source,
+        field="t",
+    )
 
 
 def allan_from_stamps(
@@ -722,6 +834,7 @@ def allan_from_stamps(
     rate_hz: float | None = None,
     tolerance: float = DEFAULT_JITTER_TOLERANCE,
     resample: bool = False,
+    max_gaps: int = DEFAULT_MAX_GAPS,
     source: str | None = None,
     **kwargs,
 ) -> AllanResult:
@@ -734,7 +847,9 @@ def allan_from_stamps(
         rate_hz=rate_hz,
         tolerance=tolerance,
         resample=resample,
+        max_gaps=max_gaps,
         channels=kwargs.get("channels"),
         source=source,
     )
-    return allan_deviation(y, report.rate_hz, source=source, sampling=report, **kwargs)
+    segments = report.segment_starts if report.segmented else None
+    return allan_deviation(y, report.rate_hz, source=source, sampling=report, segments=segments, **kwargs)

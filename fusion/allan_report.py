@@ -18,6 +18,7 @@ import numpy as np
 from vimu.core.types import ImuCalibration, ImuSamples
 from vimu.fusion.allan import (
     DEFAULT_JITTER_TOLERANCE,
+    DEFAULT_MAX_GAPS,
     ONE_SIGMA,
     AllanResult,
     allan_deviation,
@@ -45,13 +46,15 @@ class AllanOptions:
     """How to analyse a record (``vimu allan``'s options; defaults as there).
 
     rate_hz: nominal rate (None: from the stamps); jitter_tolerance: largest |dt − period|/period
-    accepted as uniform; resample: interpolate a non-uniform record onto a uniform grid; grid:
+    accepted as uniform; max_gaps: most gaps a record may have to be analysed segment by segment;
+    resample: interpolate a non-uniform record onto a uniform grid instead; grid:
     ``"log"`` (``per_decade`` τ per decade) or ``"octave"``; confidence: of the intervals;
     max_tau_fraction: fit only τ ≤ this fraction of the record; quantization, ramp: fit those too.
     """
 
     rate_hz: float | None = None
     jitter_tolerance: float = DEFAULT_JITTER_TOLERANCE
+    max_gaps: int = DEFAULT_MAX_GAPS
     resample: bool = False
     grid: str = "log"
     per_decade: int = 10
@@ -72,6 +75,7 @@ def analyse(
         rate_hz=options.rate_hz,
         tolerance=options.jitter_tolerance,
         resample=options.resample,
+        max_gaps=options.max_gaps,
         channels=CHANNELS,
         source=source,
     )
@@ -84,6 +88,7 @@ def analyse(
         confidence=options.confidence,
         source=source,
         sampling=sampling,
+        segments=sampling.segment_starts if sampling.segmented else None,
     )
     motion = detect_motion(uniform[:, :3], uniform[:, 3:], allan.rate_hz)
     fits = fit_all(
@@ -234,6 +239,13 @@ def allan_report(
         warnings.append(
             "the record is not static (" + "; ".join(motion.reasons) + "): the Allan deviation mixes "
             "motion with sensor noise, so every fitted value is an upper bound, not a noise parameter"
+        )
+    if sampling.segmented:
+        longest = max(allan.segment_lengths) / allan.rate_hz
+        warnings.append(
+            f"{sampling.n_gaps} gap{'s' if sampling.n_gaps > 1 else ''} in the stamps "
+            f"({sampling.gap_list()}): analysed as {len(allan.segment_lengths)} gap-free segments "
+            f"(longest {longest:.1f} s, which bounds tau)"
         )
     if sampling.resampled and sampling.interpolated_fraction > 0.001:
         warnings.append(

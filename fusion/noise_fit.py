@@ -41,7 +41,6 @@ from scipy import optimize, stats
 from vimu.core.errors import VimuError
 from vimu.core.types import NoiseDensities
 from vimu.fusion.allan import AllanResult, chi2_interval
-from vimu.fusion.edf import edf_greenhall
 
 TERMS: tuple[str, ...] = ("quantization", "white", "bias_instability", "random_walk", "ramp")
 DEFAULT_TERMS: tuple[str, ...] = ("white", "bias_instability", "random_walk")
@@ -245,7 +244,7 @@ def _weighted_fit(
     avar: np.ndarray,
     alpha: np.ndarray,
     m: np.ndarray,
-    n_samples: int,
+    allan: AllanResult,
     active: tuple[str, ...],
     max_iterations: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
@@ -259,7 +258,7 @@ def _weighted_fit(
     iteration = 0
     while iteration < max_iterations:
         iteration += 1
-        edf = edf_greenhall(alpha, m, n_samples + 1)
+        edf = allan.edf_at(alpha, m)
         sd = _scale(model, avar) * np.sqrt(2.0 / edf)
         new, _ = _nnls_fit(A, avar, sd)
         converged = np.allclose(new, coef, rtol=1e-6, atol=0)
@@ -269,7 +268,7 @@ def _weighted_fit(
         alpha = np.array([_ALPHA[active[j]] for j in np.argmax(contrib, axis=1)])
         if converged:
             break
-    return coef, model, alpha, edf_greenhall(alpha, m, n_samples + 1), iteration
+    return coef, model, alpha, allan.edf_at(alpha, m), iteration
 
 
 def _coefficient_std(A: np.ndarray, coef: np.ndarray, sd: np.ndarray) -> np.ndarray:
@@ -348,7 +347,7 @@ def _bands(
     if rest.any():
         contrib_rest = basis(allan.taus[rest])[:, cols] * coef
         full_alpha[rest] = [_ALPHA[active[j]] for j in np.argmax(contrib_rest, axis=1)]
-        full_edf[rest] = edf_greenhall(full_alpha[rest], allan.m[rest], allan.n_samples + 1)
+        full_edf[rest] = allan.edf_at(full_alpha[rest], allan.m[rest])
     low, high = chi2_interval(allan.adev[:, c], full_edf, allan.confidence)
     return full_edf, full_alpha, low, high
 
@@ -406,7 +405,7 @@ def fit_noise(
     A = A_all[:, cols]
 
     coef, model, alpha, edf, iteration = _weighted_fit(
-        A, avar, allan.alpha[sel, c], m, allan.n_samples, active, max_iterations
+        A, avar, allan.alpha[sel, c], m, allan, active, max_iterations
     )
     sd = _scale(model, avar) * np.sqrt(2.0 / edf)
     resid = (avar - model) / sd

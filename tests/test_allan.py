@@ -177,7 +177,7 @@ def test_sampling_report_and_refusal():
     jittery = t + rng.integers(-2_000_000, 2_000_000, t.size)  # ±20 % of the period
     gapped = np.delete(jittery, np.arange(500, 520))
     y = rng.normal(size=(gapped.size, 2))
-    with pytest.raises(VimuError, match=r"non-uniform sampling: .*1 gaps.*--resample") as err:
+    with pytest.raises(VimuError, match=r"non-uniform sampling: .*1 gap \(at 4\.99 s .*--resample") as err:
         allan_from_stamps(gapped, y, source="imu.csv")
     assert "imu.csv" in str(err.value) and "field 't'" in str(err.value)
     res = allan_from_stamps(gapped, y, resample=True, channels=("gx", "gy"))
@@ -212,3 +212,33 @@ def test_bad_signals_are_refused():
         allan_deviation(y[:2], RATE)
     with pytest.raises(VimuError, match="positive number of Hz"):
         allan_deviation(y, 0.0)
+
+
+def test_gaps_are_not_jitter_and_segments_pool_the_record():
+    """A uniform 100 Hz record with two missing stretches (what `vimu fuse --rate` writes): the
+    jitter is zero, the gaps are listed with their times and lengths, and the segment-wise ADEV
+    of white noise matches the truth σ/√τ and the gap-free estimate of the same samples."""
+    rng = np.random.default_rng(7)
+    n, sigma = 30_000, 2e-3
+    t = np.arange(n, dtype=np.int64) * 10_000_000
+    keep = np.ones(n, dtype=bool)
+    keep[10_000:10_009] = False  # 100 ms: 9 samples missing
+    keep[20_000:20_030] = False  # 310 ms
+    y = rng.normal(size=(n, 2)) * sigma
+    rep = check_sampling(t[keep])
+    assert rep.jitter_max < 1e-9 and rep.n_gaps == 2 and rep.n_missing == 39 and not rep.uniform
+    assert rep.gaps[0] == pytest.approx((99.99, 0.1)) and rep.gaps[1][1] == pytest.approx(0.31)
+    assert rep.segment_starts == (10_000, 19_991)
+    res = allan_from_stamps(t[keep], y[keep], taus=np.array([0.01, 0.1, 1.0, 10.0]))
+    assert res.sampling.segmented and res.segment_lengths == (10_000, 9_991, 9_970)
+    assert "2 gaps (at 99.99 s for 100 ms, at 199.99 s for 310 ms" in res.sampling.summary()
+    truth = sigma / np.sqrt(res.taus * RATE)
+    # Within 3σ of the estimate's own spread, 1/√(2·edf) relative.
+    assert np.all(np.abs(res.adev / truth[:, None] - 1) < 3 / np.sqrt(2 * res.edf))
+    # τ = 10 s fits only the segments of ≥ 2001 samples; the EDF pools the three segments.
+    whole = allan_deviation(y[keep], RATE, taus=res.taus)
+    np.testing.assert_allclose(res.adev[:3], whole.adev[:3], rtol=0.03)
+    assert res.n_terms[0] == sum(s + 1 - 2 for s in res.segment_lengths)
+    assert np.all(res.edf[0] > 0.95 * whole.edf[0])
+    with pytest.raises(VimuError, match=r"more than 1 gaps .*--max-gaps 2\) or .*--resample"):
+        allan_from_stamps(t[keep], y[keep], max_gaps=1)

@@ -12,7 +12,7 @@ from vimu.datasets.imu_csv import read_imu_csv
 from vimu.datasets.kalibr import read_imu_chain
 from vimu.datasets.noise_yaml import write_kalibr_imu_yaml
 from vimu.eval.allan_plot import plot_allan
-from vimu.fusion.allan import DEFAULT_JITTER_TOLERANCE, ONE_SIGMA
+from vimu.fusion.allan import DEFAULT_JITTER_TOLERANCE, DEFAULT_MAX_GAPS, ONE_SIGMA
 from vimu.fusion.allan_report import CHANNELS, AllanOptions, allan_report
 from vimu.fusion.correction import correct
 
@@ -21,16 +21,24 @@ def register(sub) -> None:
     p = sub.add_parser(
         "allan",
         description="IN has columns t,gx,gy,gz,ax,ay,az (t integer ns; rad/s; m/s^2), or the EuRoC "
-        "imu0/data.csv header. Writes DIR/allan.json, DIR/allan.png and DIR/imu.yaml. A record whose "
-        "stamps stray more than --jitter-tolerance from the nominal period is refused unless --resample "
-        "is given (linear interpolation onto a uniform grid; the repair is reported). The record should "
-        "be static: motion is detected and reported, and then the fitted values are upper bounds.",
+        "imu0/data.csv header. Writes DIR/allan.json, DIR/allan.png and DIR/imu.yaml. Stamp intervals "
+        "longer than 1.5 periods are gaps (listed with their times and lengths); the others are jitter. "
+        "A record with up to --max-gaps gaps and jitter within --jitter-tolerance is analysed segment "
+        "by segment; any other is refused unless --resample is given (linear interpolation onto a "
+        "uniform grid; the repair is reported). The record should be static: motion is detected and "
+        "reported, and then the fitted values are upper bounds.",
     )
     p.add_argument("input", type=Path, metavar="IN.csv")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     p.add_argument("--rate", type=float, default=None, help="nominal rate in Hz (default: from the stamps)")
     p.add_argument(
         "--resample", action="store_true", help="interpolate a non-uniform record onto a uniform grid"
+    )
+    p.add_argument(
+        "--max-gaps",
+        type=int,
+        default=DEFAULT_MAX_GAPS,
+        help="most gaps analysed segment by segment (default %(default)s)",
     )
     p.add_argument(
         "--jitter-tolerance",
@@ -80,6 +88,7 @@ def _options(args) -> AllanOptions:
     return AllanOptions(
         rate_hz=args.rate,
         jitter_tolerance=args.jitter_tolerance,
+        max_gaps=args.max_gaps,
         resample=args.resample,
         grid=args.grid,
         per_decade=args.per_decade,
