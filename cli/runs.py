@@ -23,10 +23,9 @@ from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import yaml
-
 from vimu.core.errors import VimuError
 from vimu.core.sequence import PoseTrajectory, Sequence
+from vimu.core.yamlfile import load_yaml_text
 from vimu.datasets import tum
 from vimu.vio.imu_source import ImuSource, source_label
 
@@ -156,11 +155,13 @@ def _mapping(path: Path) -> dict:
     """The top-level mapping of a run folder's JSON or YAML file; {} when absent or not a mapping."""
     if not path.is_file():
         return {}
-    json_file = path.suffix == ".json"
+    if path.suffix != ".json":
+        doc = load_yaml_text(path.read_text(), path)
+        return doc if isinstance(doc, dict) else {}
     try:
-        doc = json.loads(path.read_text()) if json_file else yaml.safe_load(path.read_text())
-    except (json.JSONDecodeError, yaml.YAMLError) as err:
-        raise VimuError(f"not valid {'JSON' if json_file else 'YAML'}: {err}", source=path) from err
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise VimuError(f"not valid JSON: {err}", source=path) from err
     return doc if isinstance(doc, dict) else {}
 
 

@@ -5,10 +5,15 @@ YAML forbids tabs in indentation, but hand-edited calibration files (Kalibr camc
 one reading: leading tabs are expanded at widths 8, 4 and 2 and tabs inside a line become one
 space; if every width that parses gives the same document, that document is returned.
 Otherwise the error names the first line with a tab.
+
+OpenCV's ``FileStorage`` writes a first line ``%YAML:1.0`` (EuRoC's ``sensor.yaml``, the Kalibr
+files of OpenVINS and VINS-Fusion), which is not a YAML directive (YAML's is ``%YAML 1.1``) and
+makes every YAML parser stop. The line is read as a comment; nothing else in the file changes.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from os import PathLike
 from pathlib import Path
@@ -18,6 +23,7 @@ import yaml
 from vimu.core.errors import VimuError
 
 _TAB_WIDTHS = (8, 4, 2)
+_OPENCV_DIRECTIVE = re.compile(r"\A(\s*)(%YAML:)", re.MULTILINE)
 _UNPARSED = object()
 
 
@@ -31,7 +37,9 @@ def _untabbed(text: str, width: int) -> str:
 
 
 def load_yaml_text(text: str, source: str | PathLike):
-    """``yaml.safe_load(text)``, tolerating tabs as described in the module docstring."""
+    """``yaml.safe_load(text)``, tolerating tabs and OpenCV's ``%YAML:1.0`` first line as
+    described in the module docstring."""
+    text = _OPENCV_DIRECTIVE.sub(r"\1# \2", text, count=1)  # same line numbers in errors
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as err:

@@ -13,6 +13,11 @@ Each ``camK`` entry::
 
 vimu's body frame is the IMU Kalibr calibrated the cameras against (on the MagPIE rig the
 RealSense IMU, Kalibr's ``imu0``), so ``T_cam_imu`` is read as ``T_cam_body``.
+
+Some projects write the inverse, ``T_imu_cam`` (camera → IMU; OpenVINS's
+``kalibr_imucam_chain.yaml``). It is accepted, inverted, and the entry says so
+(:attr:`CamchainEntry.extrinsics_from`). A file with both keys must have them agree.
+The OpenCV ``%YAML:1.0`` first line such files carry is skipped by the YAML reader.
 """
 
 from __future__ import annotations
@@ -58,12 +63,15 @@ class CamchainEntry:
     model: intrinsics, distortion and ``T_body_cam`` (from ``T_cam_imu`` inverted).
     offset_cam_imu_s: s, ``t_imu = t_cam + offset_cam_imu_s`` (Kalibr's ``timeshift_cam_imu``).
     topic: the ROS image topic, if given.
+    extrinsics_from: the key the extrinsics came from, ``"T_cam_imu"`` or
+    ``"T_imu_cam (camera -> IMU, inverted)"``.
     """
 
     name: str
     model: CameraModel
     offset_cam_imu_s: float = 0.0
     topic: str | None = None
+    extrinsics_from: str = "T_cam_imu"
 
 
 def homogeneous(R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -130,16 +138,7 @@ def parse_camera_entry(name: str, entry: Mapping, *, source) -> CamchainEntry:
         coeffs = _numbers(
             entry, "distortion_coeffs", (4, 5) if dist_model == "radtan" else 4, source=source, name=name
         )
-    if "T_cam_imu" in entry:
-        R_cam_body, p_cam_body = split_homogeneous(
-            entry["T_cam_imu"], source=source, field=f"{name}.T_cam_imu"
-        )
-    else:
-        raise VimuError(
-            "missing 'T_cam_imu' (camera–IMU extrinsics)", source=source, field=f"{name}.T_cam_imu"
-        )
-    R_body_cam = R_cam_body.T
-    p_body_cam = -R_body_cam @ p_cam_body
+    R_body_cam, p_body_cam, extrinsics_from = _body_cam(name, entry, source)
     rate = entry.get("rate_hz")
     try:
         cam = CameraModel(
@@ -156,7 +155,40 @@ def parse_camera_entry(name: str, entry: Mapping, *, source) -> CamchainEntry:
             f"expected seconds, got {shift!r}", source=source, field=f"{name}.timeshift_cam_imu"
         ) from None
     topic = entry.get("rostopic")
-    return CamchainEntry(name, cam, shift, None if topic is None else str(topic))
+    return CamchainEntry(name, cam, shift, None if topic is None else str(topic), extrinsics_from)
+
+
+INVERTED = "T_imu_cam (camera -> IMU, inverted)"
+
+
+def _body_cam(name: str, entry: Mapping, source) -> tuple[np.ndarray, np.ndarray, str]:
+    """(R_body_cam, p_body_cam, key used) from ``T_cam_imu`` or its inverse ``T_imu_cam``."""
+    forward = inverse = None
+    if "T_cam_imu" in entry:
+        R_cam_body, p_cam_body = split_homogeneous(
+            entry["T_cam_imu"], source=source, field=f"{name}.T_cam_imu"
+        )
+        forward = (R_cam_body.T, -R_cam_body.T @ p_cam_body)
+    if "T_imu_cam" in entry:
+        inverse = split_homogeneous(entry["T_imu_cam"], source=source, field=f"{name}.T_imu_cam")
+    if forward is None and inverse is None:
+        raise VimuError(
+            "missing 'T_cam_imu' (IMU -> camera extrinsics; 'T_imu_cam', its inverse, is accepted too)",
+            source=source,
+            field=f"{name}.T_cam_imu",
+        )
+    if forward is not None and inverse is not None:
+        if not (
+            np.allclose(forward[0], inverse[0], atol=1e-6) and np.allclose(forward[1], inverse[1], atol=1e-6)
+        ):
+            raise VimuError(
+                "T_cam_imu and T_imu_cam are both given and are not each other's inverse; keep one",
+                source=source,
+                field=f"{name}.T_imu_cam",
+            )
+    if forward is not None:
+        return forward[0], forward[1], "T_cam_imu"
+    return inverse[0], inverse[1], INVERTED
 
 
 def read_camchain(path: str | PathLike) -> dict[str, CamchainEntry]:

@@ -38,7 +38,7 @@ from tqdm import tqdm
 from vimu.core.errors import VimuError
 from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
 from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
-from vimu.core.yamlfile import load_yaml_text
+from vimu.core.yamlfile import read_yaml_mapping
 from vimu.datasets.camchain import distortion_model_name, homogeneous, split_homogeneous
 from vimu.datasets.imu_csv import read_imu_csv
 from vimu.datasets.tum import read_tum, write_tum
@@ -62,12 +62,8 @@ def _is_float(text: str) -> bool:
 
 
 def load_sensor_yaml(path: Path) -> dict:
-    """A ``sensor.yaml`` as a dict; EuRoC's ``%YAML:1.0`` directive lines are dropped."""
-    text = "\n".join(line for line in path.read_text().splitlines() if not line.startswith("%YAML"))
-    doc = load_yaml_text(text, path)
-    if not isinstance(doc, dict):
-        raise VimuError("expected a mapping", source=path)
-    return doc
+    """A ``sensor.yaml`` as a dict (its OpenCV ``%YAML:1.0`` line is skipped by the reader)."""
+    return dict(read_yaml_mapping(path, "sensor keys (T_BS:, rate_hz:, ...)"))
 
 
 def _T_BS(doc: Mapping, path: Path) -> tuple[np.ndarray, np.ndarray]:

@@ -3,6 +3,12 @@
 Kalibr's ``T_i_b`` maps body → IMU: its rotation is ``R_imu_body`` and its translation
 ``t = −R_imu_body p_body_imu``, so the IMU's position in the body frame is ``−R_imu_bodyᵀ t``
 (the paper's code used ``t`` itself, with the wrong sign and frame).
+
+OpenVINS writes the same file with its own intrinsics keys (``Tw``, ``R_IMUtoGYRO``, ``Ta``,
+``R_IMUtoACC``, ``Tg``) and OpenCV's ``%YAML:1.0`` first line. The line is skipped; the keys
+are accepted when they are the identity (and ``Tg`` zero), i.e. say nothing beyond Kalibr's
+defaults. Other values are refused, naming the Kalibr key to write them as (vimu does not
+guess the conversion between the two models' definitions).
 """
 
 from __future__ import annotations
@@ -59,10 +65,33 @@ def _number(entry: Mapping, key: str, *, source: Path, field: str, default=None)
     return value
 
 
+# OpenVINS's intrinsics keys, the value that means "no correction", and the Kalibr key to use.
+_OPENVINS_KEYS = {
+    "Tw": (np.eye(3), "gyroscopes.M"),
+    "R_IMUtoGYRO": (np.eye(3), "gyroscopes.C_gyro_i"),
+    "Ta": (np.eye(3), "accelerometers.M"),
+    "R_IMUtoACC": (np.eye(3), "accelerometers.M"),
+    "Tg": (np.zeros((3, 3)), "gyroscopes.A"),
+}
+
+
+def _check_openvins_keys(name: str, entry: Mapping, source: Path) -> None:
+    for key, (neutral, kalibr_key) in _OPENVINS_KEYS.items():
+        value = _matrix(entry, (key,), (3, 3), source=source, field=f"{name}.{key}")
+        if value is not None and not np.allclose(value, neutral, atol=1e-12):
+            raise VimuError(
+                f"OpenVINS intrinsics other than {'zero' if key == 'Tg' else 'the identity'} are not "
+                f"read; write the calibration as Kalibr's '{kalibr_key}'",
+                source=source,
+                field=f"{name}.{key}",
+            )
+
+
 def parse_imu_entry(name: str, entry: Mapping, *, source: Path) -> ImuCalibration:
-    """One ``imuK:`` block of a Kalibr IMU-chain file."""
+    """One ``imuK:`` block of a Kalibr IMU-chain file (or OpenVINS's form of it)."""
     if not isinstance(entry, Mapping):
         raise VimuError("expected a mapping of calibration fields", source=source, field=name)
+    _check_openvins_keys(name, entry, source)
     T = _matrix(entry, ("T_i_b",), (4, 4), source=source, field=f"{name}.T_i_b")
     if T is None:
         if name != "imu0":
