@@ -50,6 +50,13 @@ SUMMARIES: dict[str, str] = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line plus where to look (the usage block is --help's)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def _named_command(argv: list[str]) -> str | None:
     """The subcommand on the command line (the first non-option word), if it is one."""
     word = next((a for a in argv if not a.startswith("-")), None)
@@ -58,7 +65,7 @@ def _named_command(argv: list[str]) -> str | None:
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The parser for ``argv``: the named command's full parser, the others listed by summary."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="vimu",
         description="Fuse several MEMS IMUs into a virtual IMU and evaluate it in visual-inertial odometry.",
     )

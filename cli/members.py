@@ -13,6 +13,18 @@ from vimu.datasets.kalibr import read_imu_chain
 from vimu.fusion.fdir import NOISE_SOURCES, FdirConfig
 
 
+def require_file(path: Path, field: str) -> None:
+    """A missing input file named as such, with the CSVs beside it (a misspelt name shows)."""
+    if path.is_file():
+        return
+    folder = path.parent
+    near = sorted(p.name for p in folder.glob(f"*{path.suffix}")) if folder.is_dir() else []
+    hint = (
+        f"; {folder} has {', '.join(near)}" if near else ("" if folder.is_dir() else f"; no folder {folder}")
+    )
+    raise VimuError(f"file not found{hint}", source=path, field=field)
+
+
 def load_streams(paths: list[Path], calib_path: Path):
     """Read the CSVs and the chain; every stem must name a calibration entry."""
     calibs = read_imu_chain(calib_path)
@@ -20,6 +32,7 @@ def load_streams(paths: list[Path], calib_path: Path):
         raise VimuError(f"fusion needs at least 2 IMU CSVs, got {len(paths)}", field="IMU_CSV")
     streams = {}
     for path in paths:
+        require_file(path, "IMU_CSV")
         if path.stem not in calibs:
             raise VimuError(
                 f"no entry '{path.stem}' in {calib_path} (it has {', '.join(calibs)}); "

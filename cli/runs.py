@@ -68,12 +68,45 @@ def build_source(seq: Sequence, config: RunConfig) -> ImuSource:
     return config.source.build(seq, config.noise)
 
 
+class SkippingLoader:
+    """A camera loader that, with ``skip``, drops the frames it cannot decode (``run.skip_bad_frames``),
+    recording each one's index and error, instead of stopping the run; without, its error says so."""
+
+    def __init__(self, load: Callable[[int], object], skip: bool):
+        self.load = load
+        self.skip = skip
+        self.skipped: list[dict] = []
+
+    def __call__(self, index: int):
+        from vimu.vio.prefetch import SkipFrame
+
+        try:
+            return self.load(index)
+        except VimuError as err:
+            if not self.skip:
+                hint = f"{err.message}; vimu run --skip-bad-frames drops such frames and counts them"
+                raise VimuError(hint, source=err.source, field=err.field) from None
+            self.skipped.append({"frame": int(index), "error": str(err)})
+            raise SkipFrame from err
+
+    def summary(self) -> dict:
+        return {"count": len(self.skipped), "frames": self.skipped}
+
+
 def execute(seq: Sequence, source: ImuSource, config: RunConfig, *, progress: bool = True) -> RunResult:
     """VIO when the configured camera exists, else IMU-only dead reckoning."""
     from vimu.vio.pipeline import run_dead_reckoning, run_vio
 
     if config.camera in seq.cameras:
-        return run_vio(seq, source, config.camera, progress=progress, **config.vio_kwargs())
+        cam = seq.cameras[config.camera]
+        loader = cam.images = SkippingLoader(cam.images, config.skip_bad_frames)
+        try:
+            result = run_vio(seq, source, config.camera, progress=progress, **config.vio_kwargs())
+        finally:
+            cam.images = loader.load
+        if config.skip_bad_frames:
+            result.stats["frames_skipped"] = loader.summary()
+        return result
     start = seq.time_span_ns()[0]
     common = {k: v for k, v in config.vio_kwargs().items() if k in ("init_window_s", "start_s", "duration_s")}
     return run_dead_reckoning(start, source, **common)

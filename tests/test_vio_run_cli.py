@@ -31,7 +31,7 @@ def test_run_writes_the_run_folder(magpie_dir, tmp_path, capsys):
     info = json.loads((out / "run.json").read_text())
     assert info["mode"] == "dead_reckoning" and info["initialization"]["stationary"]
     # No 10 s static segment in the drive: the calibration's densities, and the run says so.
-    assert info["imu_source"]["noise_origin"].startswith("calibration (allan requested")
+    assert info["imu_source"]["noise_origin"].startswith("calibration (noise 'allan' found no static segment")
     assert 60.0 < traj.duration_s < 70.0 and np.all(np.isfinite(traj.p_world_body))
     resolved = yaml.safe_load((out / "config.resolved.yaml").read_text())
     assert resolved["init"]["window_s"] == 1.5 and resolved["backend"]["lag_s"] == 3.0

@@ -20,6 +20,7 @@ Schema (every key but ``dataset.path`` and ``imu_source`` has a default)::
       duration_s: null                  # process at most this much (null: all)
       max_keyframe_interval_s: 0.5      # IMU-only keyframe when the camera gives none
       reinitialize: true                # rebuild the visual part when the camera stops constraining
+      skip_bad_frames: false            # drop camera frames that cannot be decoded (counted in run.json)
     frontend: {...}                     # vimu.vio.frontend.FrontEndParams fields
     backend: {...}                      # vimu.vio.backend.BackendParams fields
 
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import re
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -51,7 +53,13 @@ DEFAULTS: dict[str, Any] = {
     "imu_source": None,
     "noise": "allan",
     "init": {"window_s": 1.0, "align_window_s": 2.0},
-    "run": {"start_s": 0.0, "duration_s": None, "max_keyframe_interval_s": 0.5, "reinitialize": True},
+    "run": {
+        "start_s": 0.0,
+        "duration_s": None,
+        "max_keyframe_interval_s": 0.5,
+        "reinitialize": True,
+        "skip_bad_frames": False,
+    },
     # At most 4 keyframes/s: the front end's own default (every 10 px of parallax) gives ~7/s
     # on the hallway, which doubles the back end's cost for no measurable accuracy (docs/vio.md).
     "frontend": {"kf_min_interval_s": 0.25},
@@ -115,6 +123,7 @@ class RunConfig:
     reinitialize: bool
     frontend: FrontEndParams
     backend: BackendParams
+    skip_bad_frames: bool = False
 
     def vio_kwargs(self) -> dict:
         """The keyword arguments of :func:`vimu.vio.pipeline.run_vio` this configuration sets."""
@@ -136,16 +145,39 @@ class RunConfig:
         return self.source.label
 
 
-def _params(cls, values: dict, source: str, section: str):
+_NUMBER = re.compile(r"(float|int)( \| None)?")
+
+
+def _check_types(cls, values: dict, source: str, section: str, overridden: frozenset[str]) -> None:
+    """Numbers and booleans where the parameter dataclass declares them, before it compares them."""
+    for f in dataclasses.fields(cls):
+        if f.name not in values:
+            continue
+        value, key = values[f.name], f"{section}.{f.name}"
+        where = "--set" if key in overridden else source
+        kind = str(f.type)
+        if kind == "bool" and not isinstance(value, bool):
+            raise VimuError(f"expected true or false, got {value!r}", source=where, field=key)
+        number = _NUMBER.fullmatch(kind)
+        if number and not (value is None and number.group(2)):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                example = (
+                    f" (e.g. {key}={f.default}, the default)" if isinstance(f.default, int | float) else ""
+                )
+                raise VimuError(f"expected a number, got {value!r}{example}", source=where, field=key)
+
+
+def _params(cls, values: dict, source: str, section: str, overridden: frozenset[str] = frozenset()):
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - names)
     if unknown:
         raise VimuError(
             f"unknown parameter(s) {', '.join(unknown)}", source=source, field=f"{section}.{unknown[0]}"
         )
+    _check_types(cls, values, source, section, overridden)
     try:
         return cls(**values)
-    except TypeError as err:
+    except (TypeError, ValueError) as err:
         raise VimuError(str(err), source=source, field=section) from err
 
 
@@ -158,6 +190,7 @@ def resolve(raw: dict, overrides: list[str] | tuple[str, ...] = (), source: str 
         _assign(config, [str(key)], value, source)
     for assignment in overrides:
         _set(config, assignment)
+    overridden = frozenset(a.partition("=")[0].strip() for a in overrides)
     ds = config["dataset"]
     if not ds.get("path"):
         raise VimuError("missing (the dataset folder or bag)", source=source, field="dataset.path")
@@ -184,8 +217,9 @@ def resolve(raw: dict, overrides: list[str] | tuple[str, ...] = (), source: str 
         duration_s=None if run.get("duration_s") is None else float(run["duration_s"]),
         max_keyframe_interval_s=float(run.get("max_keyframe_interval_s") or 0.5),
         reinitialize=bool(run.get("reinitialize", True)),
-        frontend=_params(FrontEndParams, config["frontend"] or {}, source, "frontend"),
-        backend=_params(BackendParams, config["backend"] or {}, source, "backend"),
+        frontend=_params(FrontEndParams, config["frontend"] or {}, source, "frontend", overridden),
+        backend=_params(BackendParams, config["backend"] or {}, source, "backend", overridden),
+        skip_bad_frames=bool(run.get("skip_bad_frames", False)),
     )
 
 

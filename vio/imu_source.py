@@ -175,10 +175,22 @@ def _noise_model(
                 source=samples.name,
                 field="noise",
             )
-        return predicted, f"{what} (allan requested: no static segment of {MIN_ALLAN_STATIC_S:g} s)", {}
+        why = f"noise 'allan' found no static segment of {MIN_ALLAN_STATIC_S:g} s to fit"
+        return predicted, f"{what} ({why})", {}
     if predicted is None:
         raise VimuError(f"no {what} noise densities available", source=samples.name, field="noise")
     return predicted, what, {}
+
+
+def _intrinsics_note(calib) -> str:
+    """What the correction did: a Kalibr model inverted, or nothing (an identity model)."""
+    identity = (
+        np.allclose(calib.accel_M, np.eye(3))
+        and np.allclose(calib.gyro_M, np.eye(3))
+        and np.allclose(calib.C_gyro_imu, np.eye(3))
+        and np.allclose(calib.gyro_A, 0.0)
+    )
+    return "no intrinsics to correct (identity model)" if identity else "Kalibr intrinsics inverted"
 
 
 class SingleImu(ImuSource):
@@ -201,7 +213,7 @@ class SingleImu(ImuSource):
             p_body_src=calib.p_body_imu,
             noise=densities,
             noise_origin=origin,
-            description=f"{name} alone, Kalibr intrinsics inverted, clock offset {calib.time_offset_s:g} s",
+            description=f"{name} alone, {_intrinsics_note(calib)}, clock offset {calib.time_offset_s:g} s",
             details=details,
         )
 

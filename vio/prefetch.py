@@ -7,7 +7,8 @@ could run ahead, and frames come out in the order asked for.
 
 A loader that fails stops the stream: its ``VimuError`` (e.g. the ASL reader's "cannot decode
 image", naming the file) is raised in the consumer unchanged; any other exception becomes a
-``VimuError`` naming the frame index and the source.
+``VimuError`` naming the frame index and the source. A loader that raises :class:`SkipFrame`
+drops that frame and the stream goes on (``vimu run --skip-bad-frames``; the loader counts).
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ import numpy as np
 from vimu.core.errors import VimuError
 
 _DONE = object()
+
+
+class SkipFrame(Exception):
+    """Raised by a loader to drop one frame (it has recorded why) instead of stopping the stream."""
 
 
 class _Failure:
@@ -62,6 +67,8 @@ def prefetch(
             tic = time.perf_counter()
             try:
                 image = load(i)
+            except SkipFrame:
+                continue
             except VimuError as err:
                 put(_Failure(err))
                 return

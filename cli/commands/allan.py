@@ -15,6 +15,7 @@ from vimu.eval.allan_plot import plot_allan
 from vimu.fusion.allan import DEFAULT_JITTER_TOLERANCE, DEFAULT_MAX_GAPS, ONE_SIGMA
 from vimu.fusion.allan_report import CHANNELS, AllanOptions, allan_report
 from vimu.fusion.correction import correct
+from vimu.members import require_file
 
 
 def register(sub) -> None:
@@ -102,6 +103,8 @@ def _options(args) -> AllanOptions:
 def _members(args) -> tuple[dict, dict, dict]:
     """The member CSVs corrected into their IMU frames (keyed by Kalibr entry = file stem), the
     chain, and each member's file."""
+    for path in args.members:
+        require_file(path, "--members")
     calibs = read_imu_chain(args.calib)
     names = [p.stem for p in args.members]
     missing = [n for n in names if n not in calibs]
@@ -117,6 +120,7 @@ def _members(args) -> tuple[dict, dict, dict]:
 
 
 def run(args) -> int:
+    require_file(args.input, "IN.csv")
     samples = read_imu_csv(args.input)
     if args.start is not None or args.stop is not None:
         rel = (samples.t_ns - samples.t_ns[0]) * 1e-9

@@ -25,6 +25,12 @@ def register(subparsers) -> None:
         metavar="KEY=VALUE",
         help="override a setting, e.g. --set backend.lag_s=5 --set 'imu_source={single: imu1}'",
     )
+    p.add_argument(
+        "--skip-bad-frames",
+        action="store_true",
+        help="drop camera frames that cannot be decoded instead of stopping (counted; run.json "
+        "stats.frames_skipped); the same as --set run.skip_bad_frames=true",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--strict",
@@ -42,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from vimu.runs import run_configuration
     from vimu.vio.config import load
 
-    config = load(args.config, args.set)
+    config = load(args.config, args.set + (["run.skip_bad_frames=true"] if args.skip_bad_frames else []))
     done = run_configuration(config, args.out, progress=not args.no_progress, on_source=_announce)
     result, t = done.result, done.result.timing
     rtf = t.get("realtime_factor_vio") or t.get("realtime_factor_total")
@@ -50,6 +56,12 @@ def run(args: argparse.Namespace) -> int:
         f"{result.mode}: {len(result.trajectory)} poses over {t['sequence_s']:.1f} s in {t['total_s']:.1f} s "
         f"(real-time factor {rtf:.2f}); wrote {done.directory}/trajectory.tum"
     )
+    skipped = result.stats.get("frames_skipped")
+    if skipped and skipped["count"]:
+        first = skipped["frames"][0]
+        print(
+            f"skipped {skipped['count']} undecodable frames (first: frame {first['frame']}, {first['error']})"
+        )
     if result.vision is None:
         print(f"vision: imu_only; no camera {config.camera!r} in the dataset: IMU-only dead reckoning")
     else:

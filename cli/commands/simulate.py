@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vimu.argtypes import positive
 from vimu.core.constants import GRAVITY_WORLD
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuCalibration
@@ -47,8 +48,10 @@ def register(sub) -> None:
     )
     p.add_argument("--layout", default="axes", help="axes | cube | magpie | FILE (default axes)")
     p.add_argument("--spacing", type=float, default=0.1, help="axes spacing / cube edge in m (default 0.1)")
-    p.add_argument("--duration", type=float, default=60.0, help="seconds of data (default 60)")
-    p.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: the preset's)")
+    p.add_argument("--duration", type=positive("s"), default=60.0, help="seconds of data (default 60)")
+    p.add_argument(
+        "--rate", type=positive("Hz"), default=None, help="sample rate in Hz (default: the preset's)"
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed; the same seed reproduces every number")
     p.add_argument(
         "--motion",
