@@ -41,6 +41,7 @@ from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
 from vimu.core.yamlfile import read_yaml_mapping
 from vimu.datasets.camchain import distortion_model_name, homogeneous, split_homogeneous
 from vimu.datasets.imu_csv import read_imu_csv
+from vimu.datasets.kalibr import rounded_rate
 from vimu.datasets.tum import read_tum, write_tum
 
 IMU_HEADER = (
@@ -349,7 +350,7 @@ def _camera_yaml(cam: CameraStream) -> dict:
         doc.update(
             {
                 "T_BS": _T_BS_entry(m.R_body_cam, m.p_body_cam),
-                "rate_hz": float(cam.rate_hz) if cam.rate_hz else None,
+                "rate_hz": rounded_rate(cam.rate_hz) if cam.rate_hz else None,
                 "resolution": [int(m.width), int(m.height)],
                 "camera_model": "pinhole",
                 "intrinsics": [float(m.fx), float(m.fy), float(m.cx), float(m.cy)],
@@ -368,7 +369,7 @@ def _imu_yaml(name: str, samples: ImuSamples, calib: ImuCalibration | None) -> d
         return doc
     doc["T_BS"] = _T_BS_entry(calib.R_body_imu, calib.p_body_imu)
     if calib.rate_hz:
-        doc["rate_hz"] = float(calib.rate_hz)
+        doc["rate_hz"] = rounded_rate(calib.rate_hz)
     if calib.noise is not None:
         n = calib.noise
         doc.update(

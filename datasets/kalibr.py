@@ -150,6 +150,12 @@ def read_imu_chain(path: str | PathLike) -> dict[str, ImuCalibration]:
     return {str(name): parse_imu_entry(str(name), entry, source=path) for name, entry in doc.items()}
 
 
+def rounded_rate(rate_hz: float) -> float:
+    """A rate for a file: 6 significant digits (104.99999999999999 → 105.0); a rate measured from
+    stamps is not known better than that."""
+    return float(f"{rate_hz:.6g}")
+
+
 def imu_entry(calib: ImuCalibration) -> dict:
     """The Kalibr YAML block for one IMU (inverse of :func:`parse_imu_entry`)."""
     T = np.eye(4)
@@ -170,7 +176,7 @@ def imu_entry(calib: ImuCalibration) -> dict:
         entry["rostopic"] = calib.topic
     entry["time_offset"] = float(calib.time_offset_s)
     if calib.rate_hz is not None:
-        entry["update_rate"] = float(calib.rate_hz)
+        entry["update_rate"] = rounded_rate(calib.rate_hz)
     return entry
 
 

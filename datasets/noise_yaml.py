@@ -1,13 +1,17 @@
 """Kalibr ``imu.yaml`` from an Allan noise fit (and reading one back).
 
-Kalibr's IMU file holds continuous-time densities (it discretizes them with ``update_rate``)::
+Kalibr's IMU file holds continuous-time densities (it discretizes them with ``update_rate``),
+in the units CONVENTIONS names (rad/s/√Hz = rad/√s and so on; the comments use the √s form)::
 
-    accelerometer_noise_density: m/s²/√Hz   accelerometer_random_walk: m/s³/√Hz
-    gyroscope_noise_density:     rad/s/√Hz  gyroscope_random_walk:     rad/s²/√Hz
-    rostopic: /imu0                         update_rate: Hz
+    accelerometer_noise_density: m/s/√s    accelerometer_random_walk: m/s²/√s
+    gyroscope_noise_density:     rad/√s    gyroscope_random_walk:     rad/s/√s
+    rostopic: /imu0                        update_rate: Hz
 
 The written densities are the fitted ones times the inflation factor; the fitted values and
-the factor are written too (``vimu_*`` keys, ignored by Kalibr), so neither is ever lost.
+the factor are written too (``vimu_*`` keys, ignored by Kalibr), so neither is ever lost. A
+random walk that was not identified on the axis it comes from is its upper bound: the comment
+and ``vimu_upper_bounds`` say so. ``update_rate`` is rounded to 6 significant digits (a rate
+estimated from stamps is not known better, and 104.99999999999999 is 105).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from pathlib import Path
 from vimu.core.errors import VimuError
 from vimu.core.types import NoiseDensities
 from vimu.core.yamlfile import read_yaml_mapping
+from vimu.datasets.kalibr import rounded_rate
 from vimu.fusion.noise_fit import ImuNoise
 
 _KEYS = {
@@ -33,6 +38,7 @@ def write_kalibr_imu_yaml(path: str | PathLike, noise: ImuNoise, *, rostopic: st
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     used, fitted = noise.densities, noise.fitted
+    bounds = noise.upper_bounds
     walk_note = []
     for sensor, flags in (
         ("gyroscope", noise.gyro_walk_identified),
@@ -40,22 +46,25 @@ def write_kalibr_imu_yaml(path: str | PathLike, noise: ImuNoise, *, rostopic: st
     ):
         if not flags.all():
             axes = "".join("xyz"[i] for i in range(3) if not flags[i])
-            walk_note.append(
-                f"# {sensor}_random_walk: not identified on axis {axes}; the upper bound is used"
-            )
+            walk_note.append(f"# {sensor}_random_walk: not identified on axis {axes}")
+
+    def mark(quantity: str) -> str:
+        return ", an UPPER BOUND (not identified)" if quantity in bounds else ""
+
     lines = [
         "# Kalibr IMU noise model written by vimu allan (continuous time, SI).",
         f"# Values = fitted (largest axis) x inflation {noise.inflation:g}; the fitted values are below.",
         *walk_note,
         "#Accelerometers",
-        f"accelerometer_noise_density: {used.accel_white!r}   # m/s^2/sqrt(Hz)",
-        f"accelerometer_random_walk: {used.accel_walk!r}   # m/s^3/sqrt(Hz)",
+        f"accelerometer_noise_density: {used.accel_white!r}   # m/s/sqrt(s)",
+        f"accelerometer_random_walk: {used.accel_walk!r}   # m/s^2/sqrt(s){mark('accel_walk')}",
         "#Gyroscopes",
-        f"gyroscope_noise_density: {used.gyro_white!r}   # rad/s/sqrt(Hz)",
-        f"gyroscope_random_walk: {used.gyro_walk!r}   # rad/s^2/sqrt(Hz)",
+        f"gyroscope_noise_density: {used.gyro_white!r}   # rad/sqrt(s)",
+        f"gyroscope_random_walk: {used.gyro_walk!r}   # rad/s/sqrt(s){mark('gyro_walk')}",
         f"rostopic: {rostopic}",
-        f"update_rate: {noise.rate_hz!r}   # Hz",
+        f"update_rate: {rounded_rate(noise.rate_hz)!r}   # Hz",
         "# vimu provenance (not read by Kalibr)",
+        f"vimu_upper_bounds: [{', '.join(bounds)}]",
         f"vimu_inflation: {noise.inflation!r}",
         "vimu_fitted:",
         *(f"  {key}: {getattr(fitted, attr)!r}" for key, attr in _KEYS.items()),

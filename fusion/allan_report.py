@@ -237,8 +237,8 @@ def allan_report(
     warnings = []
     if not motion.static:
         warnings.append(
-            "the record is not static (" + "; ".join(motion.reasons) + "): the Allan deviation mixes "
-            "motion with sensor noise, so every fitted value is an upper bound, not a noise parameter"
+            "not a static record: every fitted value is an upper bound, not a noise parameter (the "
+            "Allan deviation mixes motion with sensor noise: " + "; ".join(motion.reasons) + ")"
         )
     if sampling.segmented:
         longest = max(allan.segment_lengths) / allan.rate_hz

@@ -493,6 +493,18 @@ class ImuNoise:
         )
 
     @property
+    def upper_bounds(self) -> list[str]:
+        """The walks whose scalar (largest-axis) value is an upper bound: that axis was not identified."""
+        out = []
+        for name, values, flags in (
+            ("gyro_walk", self.gyro_walk, self.gyro_walk_identified),
+            ("accel_walk", self.accel_walk, self.accel_walk_identified),
+        ):
+            if not flags[int(np.argmax(values))]:
+                out.append(name)
+        return out
+
+    @property
     def densities(self) -> NoiseDensities:
         """Scalar densities handed to Kalibr/GTSAM: ``fitted`` × ``inflation``."""
         f = self.fitted
@@ -533,6 +545,7 @@ class ImuNoise:
             "fitted": f.__dict__,
             "used": d.__dict__,
             "used_note": f"largest axis x inflation {self.inflation:g}",
+            "used_upper_bounds": self.upper_bounds,
             "gtsam_continuous_covariance_diagonal": {
                 k: float(v[0, 0]) for k, v in self.gtsam_covariances().items()
             },

@@ -86,7 +86,9 @@ def test_magpie_drive_refused_then_resampled_and_flagged(magpie_dir, tmp_path, c
     assert doc["sampling"]["resampled"] and doc["sampling"]["n_gaps"] >= 1
     assert doc["sampling"]["n_output"] > doc["n_samples_read"]
     assert not doc["static_check"]["static"] and not doc["trustworthy"]
-    assert any("not static" in w for w in doc["warnings"])
+    assert any(
+        w.startswith("not a static record: every fitted value is an upper bound") for w in doc["warnings"]
+    )
     # The driving record's "white noise" is far above the authors' static fit (4.7e-5 rad/√s).
     assert doc["channels"]["gx"]["white"]["value"] > 10 * 4.723e-05
 
@@ -162,3 +164,24 @@ def test_bad_input_is_one_line_exit_2(case, message, tmp_path, capsys):
     assert main(["allan", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and message in err and "imu.csv" in err, err
+
+
+def test_unidentified_walk_is_marked_an_upper_bound_everywhere(tmp_path, capsys):
+    """Two minutes of a static MEMS IMU hide its gyro walk: the value written for it is a bound,
+    and stdout, imu.yaml and allan.json say so; one unit spelling, 100 columns, rate rounded."""
+    preset = get_preset("mems").white_and_walk()
+    sim = simulate_array(Static(), "axes", preset, 120.0, RATE, seed=5, n_imus=1)
+    path = _write(tmp_path / "imu1.csv", sim.imus["imu1"].t_ns, sim.imus["imu1"].gyro, sim.imus["imu1"].accel)
+    assert main(["allan", str(path), "--out", str(tmp_path / "a")]) == 0
+    out = capsys.readouterr().out
+    doc = _load(tmp_path / "a" / "allan.json")
+    assert "gyro_walk" in doc["noise_model"]["used_upper_bounds"]
+    bound = doc["noise_model"]["used"]["gyro_walk"]
+    assert bound > max(preset.gyro.walk)  # a bound, above the injected walk
+    assert f"K <= {bound:.3e} rad/s/sqrt(s) (upper bound: not identified on xyz)" in out
+    yaml_text = (tmp_path / "a" / "imu.yaml").read_text()
+    assert "# rad/s/sqrt(s), an UPPER BOUND (not identified)" in yaml_text
+    assert "update_rate: 100.0   # Hz" in yaml_text
+    for text in (out, yaml_text):
+        assert "sqrt(Hz)" not in text and "U*sqrt" not in text
+    assert [line for line in out.splitlines() if len(line) > 100 and not line.startswith("wrote")] == []

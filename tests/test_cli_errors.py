@@ -88,7 +88,10 @@ def test_study_leaks_no_numpy_warning(tmp_path, capsys):
         assert main([*argv, "--out", str(tmp_path / "st")]) == 0
     captured = capsys.readouterr()
     assert "All-NaN" not in captured.err and "warning" not in captured.err
-    assert max(len(line) for line in captured.out.splitlines()) <= 100
+    assert [
+        line for line in captured.out.splitlines() if len(line) > 100 and not line.startswith("wrote")
+    ] == []
+    assert "gyro RRW" in captured.out and "<" in captured.out  # SI columns; unidentified walks as bounds
 
 
 @pytest.mark.shared_data

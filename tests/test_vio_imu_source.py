@@ -47,7 +47,8 @@ def test_allan_noise_of_the_sources_own_samples():
 def test_allan_falls_back_to_calibration_without_a_static_segment():
     seq = _static_sequence(5.0)
     src = SingleImu.from_sequence(seq, "imu2", "allan")
-    assert src.noise == CALIB_NOISE and src.noise_origin.startswith("calibration (noise 'allan' found no static segment")
+    assert src.noise == CALIB_NOISE
+    assert src.noise_origin.startswith("calibration (noise 'allan' found no static segment")
 
 
 def test_virtual_source_frame_noise_and_camera_extrinsic():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,9 @@ from vimu.eval.allan_plot import plot_allan
 from vimu.fusion.allan import DEFAULT_JITTER_TOLERANCE, DEFAULT_MAX_GAPS, ONE_SIGMA
 from vimu.fusion.allan_report import CHANNELS, AllanOptions, allan_report
 from vimu.fusion.correction import correct
+from vimu.fusion.noise_fit import units_for
 from vimu.members import require_file
+from vimu.terminal import add_wide, paragraph, table, warning_line
 
 
 def register(sub) -> None:
@@ -74,7 +77,58 @@ def register(sub) -> None:
     p.add_argument(
         "--reference", default="centroid", help="virtual frame used by vimu fuse (default centroid)"
     )
+    add_wide(p)
     p.set_defaults(run=run)
+
+
+UNITS = {"g": units_for("rad/s"), "a": units_for("m/s^2")}
+
+
+def _units(sensor: str) -> str:
+    """The fitted terms' units for ``sensor`` ``"g"`` or ``"a"`` (CONVENTIONS: noise)."""
+    u = UNITS[sensor]
+    return f"N {u['white']}, B {u['bias_instability']}, K {u['random_walk']}"
+
+
+def _densities(noise) -> list[str]:
+    """The imu.yaml densities, the walks marked when they are upper bounds (not identified)."""
+    d = noise.densities
+    lines = [f"imu.yaml (largest axis x inflation {noise.inflation:g}):"]
+    for sensor, white, walk, flags, key in (
+        ("gyro", d.gyro_white, d.gyro_walk, noise.gyro_walk_identified, "g"),
+        ("accel", d.accel_white, d.accel_walk, noise.accel_walk_identified, "a"),
+    ):
+        u = UNITS[key]
+        per_axis = noise.gyro_walk if sensor == "gyro" else noise.accel_walk
+        if flags[int(np.argmax(per_axis))]:  # the largest axis, the one used, was identified
+            k = f"K {walk:.3e} {u['random_walk']}"
+        else:
+            axes = "".join("xyz"[i] for i in range(3) if not flags[i])
+            k = f"K <= {walk:.3e} {u['random_walk']} (upper bound: not identified on {axes})"
+        lines.append(f"  {sensor:5} N {white:.3e} {u['white']}, {k}")
+    return lines
+
+
+def grouped_warnings(warnings: list[str]) -> list[str]:
+    """One line for the channels that share a warning (``gx: ...``, ``gy: ...``): their names, then
+    the text without the parts that differ (numbers in parentheses; allan.json keeps each)."""
+    groups: dict[str, list[str]] = {}
+    texts: dict[str, str] = {}
+    out: list[str] = []
+    for w in warnings:
+        name, sep, text = w.partition(": ")
+        if not sep or name not in CHANNELS:
+            out.append(w)
+            continue
+        key = re.sub(r" \([^()]*\d[^()]*\)", "", text)
+        if key not in groups:
+            out.append(key)  # placeholder, filled below
+        groups.setdefault(key, []).append(name)
+        texts[key] = text
+    return [
+        (f"{', '.join(groups[w])}: " + (texts[w] if len(groups[w]) == 1 else w)) if w in groups else w
+        for w in out
+    ]
 
 
 def _fmt(coef) -> str:
@@ -161,33 +215,33 @@ def run(args) -> int:
     plot_allan(allan, fits, out / "allan.png", title=title)
     write_kalibr_imu_yaml(out / "imu.yaml", noise, rostopic=args.rostopic)
 
-    print(f"{args.input}: {sampling.summary()}")
+    wide = args.wide
+    print(paragraph(f"{args.input}: {sampling.summary()}", wide=wide))
     if cleaning is not None and (cleaning.n_duplicates or cleaning.n_reordered):
         print(f"stamps: {cleaning.n_duplicates} duplicates dropped, {cleaning.n_reordered} reordered")
     if not motion.static:
         print("NOT A STATIC RECORD: every value below is an upper bound, not a noise parameter")
-    print("'<x' = not identified (no region where the term dominates): x is an upper bound")
-    print(f"{'ch':3} {'white':>11} {'bias_inst':>11} {'rand_walk':>11}  white U*sqrt(s), B U, K U/sqrt(s)")
-    for name in CHANNELS:
-        f = fits[name]
-        print(
-            f"{name:3} {_fmt(f['white']):>11} {_fmt(f['bias_instability']):>11} {_fmt(f['random_walk']):>11}"
-            f"  U = {'rad/s' if name[0] == 'g' else 'm/s^2'}"
-        )
-    d = noise.densities
-    print(
-        f"imu.yaml (inflation {noise.inflation:g}): gyro {d.gyro_white:.3e} rad/s/sqrt(Hz), "
-        f"{d.gyro_walk:.3e} rad/s^2/sqrt(Hz); accel {d.accel_white:.3e} m/s^2/sqrt(Hz), "
-        f"{d.accel_walk:.3e} m/s^3/sqrt(Hz)"
-    )
+    rows = [
+        [name, *(_fmt(fits[name][t]) for t in ("white", "bias_instability", "random_walk"))]
+        for name in CHANNELS
+    ]
+    print(table(["ch", "white N", "bias inst. B", "rate RW K"], rows, right=(1, 2, 3)))
+    print(f"units: gyro {_units('g')}; accel {_units('a')}")
+    print("'<x' = not identified (no tau range where the term dominates): x is an upper bound")
+    for line in _densities(noise):
+        print(line)
     if prediction is not None:
         count = len(prediction["members"])
-        print(f"predicted from {count} members through the fusion map (fitted / predicted):")
+        print(f"predicted from {count} members through the fusion map (ratio = fitted / predicted):")
+        unidentified = False
         for q, row in prediction["comparison"].items():
+            unidentified |= any(r is None for r in row["ratio"])
             ratios = ", ".join("n.i." if r is None else f"{r:.3f}" for r in row["ratio"])
             pred = ", ".join(f"{v:.3e}" for v in row["predicted"])
-            print(f"  {q:11} predicted [{pred}] {row['unit']}; ratio x,y,z: {ratios}")
-    for w in report.warnings:
-        print(f"warning: {w}")
-    print(f"wrote {out / 'allan.json'}, {out / 'allan.png'}, {out / 'imu.yaml'}")
+            print(f"  {q:11} [{pred}] {row['unit']}; ratio x,y,z: {ratios}")
+        if unidentified:
+            print("  n.i. = not identified in IN's fit on that axis, so there is no fitted value to compare")
+    for w in report.warnings if wide else grouped_warnings(report.warnings):
+        print(warning_line(w, wide=wide, pointer="(allan.json)"))
+    print(f"wrote allan.json, allan.png, imu.yaml to {out}")
     return 0

@@ -11,6 +11,10 @@ import numpy as np
 from vimu.core.errors import VimuError
 from vimu.eval.scaling_plot import plot_scaling, table_csv, table_markdown
 from vimu.fusion.noise_predict import QUANTITIES, compare_rows, scaling_study
+from vimu.terminal import add_wide, paragraph, table
+
+# The terminal's Table 1: SI columns only (the paper's units are in table1.md and table1.csv).
+_SHORT = {"gyro_white": "ARW", "accel_white": "VRW", "gyro_walk": "gyro RRW", "accel_walk": "accel RRW"}
 
 
 def parse_n(text: str) -> list[int]:
@@ -59,6 +63,7 @@ def register(sub) -> None:
     )
     s.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz (default 100, as the paper)")
     s.add_argument("--seed", type=int, default=0)
+    add_wide(s)
     v = studies.add_parser(
         "vio-scaling",
         help="VIO ATE against the number of fused IMUs (1..max) over seeds, as a sweep",
@@ -123,6 +128,38 @@ def run_vio_scaling(args) -> int:
     return main(argv + (["--no-progress"] if args.no_progress else []))
 
 
+def _axis_mean(values) -> float:
+    v = np.asarray(values, dtype=float)
+    return float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
+
+
+def terminal_table(study) -> str:
+    """Table 1 in SI units within 100 columns: axis means, '<x' for an unidentified term."""
+    cfg = study.config
+    intro = (
+        f"Table 1: {cfg['duration_s']:g} s at {cfg['rate_hz']:g} Hz "
+        f"(tactical {cfg['tactical_duration_s']:g} s), MEMS {cfg['mems_preset']}, seed {cfg['seed']}; "
+        "axis means of the IEEE 952 fits; '<x' = not "
+        "identified (x is an upper bound). Units: ARW rad/sqrt(s), VRW m/s/sqrt(s), gyro RRW "
+        "rad/s/sqrt(s), accel RRW m/s^2/sqrt(s). Paper units, predictions and injected values: "
+        "table1.md / table1.csv (or --wide)."
+    )
+    arw1 = next(
+        _axis_mean(r.fitted["gyro_white"]) for r in study.rows if r.kind == "virtual" and r.n_imus == 1
+    )
+    rows = []
+    for r in study.rows:
+        cells = [r.label.replace(", one IMU", "")]
+        for q in _SHORT:
+            v = _axis_mean(r.fitted[q])
+            cells.append(f"{v:.3e}" if np.isfinite(v) else f"<{np.nanmax(r.upper[q]):.2e}")
+        ratio = _axis_mean(r.fitted["gyro_white"]) * np.sqrt(r.n_imus) / arw1
+        cells.append(f"{ratio:.3f}" if r.kind == "virtual" else "")
+        rows.append(cells)
+    headers = ["IMU", *_SHORT.values(), "ARW*sqrt(N)/ARW(1)"]
+    return paragraph(intro) + "\n\n" + table(headers, rows, right=(1, 2, 3, 4, 5))
+
+
 def run(args) -> int:
     if args.study == "vio-scaling":
         return run_vio_scaling(args)
@@ -180,7 +217,7 @@ def run(args) -> int:
     beats = [
         r.n_imus for r in study.rows if r.kind == "virtual" and np.mean(r.fitted["gyro_white"]) < tac_arw
     ]
-    print(table_markdown(study))
+    print(table_markdown(study) if args.wide else terminal_table(study))
     print(f"virtual gyro ARW below the tactical IMU's ({tac_arw:.3e} rad/sqrt(s)) for N in {beats}")
-    print(f"wrote {out / 'table1.md'}, {out / 'table1.csv'}, {out / 'scaling.png'}, {out / 'study.json'}")
+    print(f"wrote table1.md, table1.csv, scaling.png, study.json to {out}")
     return 0

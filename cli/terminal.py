@@ -1,0 +1,56 @@
+"""Text for a terminal: tables and warnings that fit ``WIDTH`` columns unless ``--wide`` is given.
+
+Everything cut here is kept whole in the command's JSON/CSV/report files; a cut warning ends
+with a pointer to where its full text is.
+"""
+
+from __future__ import annotations
+
+import textwrap
+
+WIDTH = 100
+
+
+def add_wide(parser) -> None:
+    """The ``--wide`` option: every column and the full warnings, whatever the width."""
+    parser.add_argument(
+        "--wide",
+        action="store_true",
+        help=f"print every column and full warnings (default: fit {WIDTH} columns; files keep all)",
+    )
+
+
+def short(text: str, width: int = WIDTH, pointer: str = "") -> str:
+    """``text`` on one line of at most ``width`` characters; if cut, ``…`` and then ``pointer``."""
+    text = " ".join(text.split())
+    if len(text) <= width:
+        return text
+    tail = f"… {pointer}" if pointer else "…"
+    room = max(width - len(tail), 10)
+    cut = text[:room]
+    cut = cut[: cut.rfind(" ")] if " " in cut[room // 2 :] else cut
+    return cut.rstrip(",;:( ") + tail
+
+
+def warning_line(text: str, *, wide: bool = False, pointer: str = "") -> str:
+    """``warning: text``, cut to one line of ``WIDTH`` (``pointer`` says where the rest is)."""
+    line = f"warning: {' '.join(text.split())}"
+    return line if wide else short(line, WIDTH, pointer)
+
+
+def paragraph(text: str, *, wide: bool = False) -> str:
+    """Prose wrapped at ``WIDTH`` (left as one line with ``wide``)."""
+    return text if wide else textwrap.fill(" ".join(text.split()), WIDTH)
+
+
+def table(headers: list[str], rows: list[list[str]], *, right: tuple[int, ...] = ()) -> str:
+    """Columns padded to their widest cell, two spaces apart; ``right`` columns right-aligned."""
+    widths = [max(len(str(c)) for c in col) for col in zip(headers, *rows, strict=True)]
+
+    def line(cells) -> str:
+        return "  ".join(
+            str(c).rjust(w) if i in right else str(c).ljust(w)
+            for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+        ).rstrip()
+
+    return "\n".join([line(headers), line(["-" * w for w in widths]), *(line(r) for r in rows)])
