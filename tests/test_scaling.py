@@ -99,9 +99,13 @@ def test_cli_writes_table_and_figure(tmp_path, capsys):
     )  # fmt: skip
     assert code == 0
     out = capsys.readouterr().out
-    assert "deg/sqrt(h)" in out and "virtual gyro ARW below the tactical" in out
+    # The terminal gets the SI columns in 100 columns; table1.md the paper's units too.
+    assert "virtual N=8" in out and "virtual gyro ARW below the tactical" in out
+    assert (
+        "deg/sqrt(h)" not in out and max(len(s) for s in out.splitlines() if not s.startswith("wrote")) <= 100
+    )
     md = (tmp_path / "table1.md").read_text()
-    assert "virtual N=8" in md and "m/s/h/sqrt(h)" in md
+    assert "virtual N=8" in md and "m/s/h/sqrt(h)" in md and "deg/sqrt(h)" in md
     csv = (tmp_path / "table1.csv").read_text().splitlines()
     assert len(csv) == 1 + (2 + 4) * 4 * 3  # MEMS, tactical, N = 1, 2, 3, 8; 4 quantities; 3 axes
     doc = json.loads((tmp_path / "study.json").read_text(), parse_constant=lambda t: pytest.fail(t))
