@@ -6,6 +6,7 @@ with a pointer to where its full text is.
 
 from __future__ import annotations
 
+import re
 import textwrap
 
 WIDTH = 100
@@ -20,15 +21,27 @@ def add_wide(parser) -> None:
     )
 
 
+_PARENTHETICAL = re.compile(r"\s*\([^()]*\)")
+
+
 def short(text: str, width: int = WIDTH, pointer: str = "") -> str:
-    """``text`` on one line of at most ``width`` characters; if cut, ``…`` and then ``pointer``."""
+    """``text`` on one line of at most ``width`` characters. If it is longer, parenthesized
+    details go first (the last one first), then the end; a cut line ends with ``…`` and then
+    ``pointer`` (where the full text is)."""
     text = " ".join(text.split())
     if len(text) <= width:
         return text
     tail = f"… {pointer}" if pointer else "…"
     room = max(width - len(tail), 10)
+    while len(text) > room:
+        details = list(_PARENTHETICAL.finditer(text))
+        if not details:
+            break
+        last = details[-1]
+        text = text[: last.start()] + text[last.end() :]
     cut = text[:room]
-    cut = cut[: cut.rfind(" ")] if " " in cut[room // 2 :] else cut
+    if len(text) > room and " " in cut[room // 2 :]:
+        cut = cut[: cut.rfind(" ")]
     return cut.rstrip(",;:( ") + tail
 
 

@@ -82,6 +82,17 @@ class ImuReport:
     gyro_density: list[float] | None = None  # rad/√s = sigma/√rate
     accel_density: list[float] | None = None  # m/s/√s
 
+    def sigma_at_bound(self) -> list[str]:
+        """Axes whose residual sigma is exactly 0: the non-negative least squares stopped at its
+        bound σ² ≥ 0, so the noise there is not resolved (not measured as zero)."""
+        return [
+            f"{sensor} {'xyz'[k]}"
+            for sensor, sigma in (("gyro", self.gyro_sigma), ("accel", self.accel_sigma))
+            if sigma is not None
+            for k, v in enumerate(sigma)
+            if v == 0.0
+        ]
+
 
 @dataclass
 class FusionSummary:
@@ -110,7 +121,18 @@ class FusionSummary:
     residual_epochs: int = 0
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """Numbers and lists only (the cleaning's sample index is left out: it is the raw order)."""
+        doc = asdict(self)
+        for rep, entry in zip(self.imus, doc["imus"], strict=True):
+            c = rep.cleaning
+            entry["cleaning"] = {
+                "n_raw": int(c.n_raw),
+                "n_duplicates": int(c.n_duplicates),
+                "n_reordered": int(c.n_reordered),
+                "max_backstep_ns": int(c.max_backstep_ns),
+            }
+            entry["sigma_at_bound"] = rep.sigma_at_bound()
+        return doc
 
 
 @dataclass

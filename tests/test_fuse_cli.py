@@ -165,3 +165,36 @@ def test_module_entry_point_has_help():
     """The one subprocess test here (``python -m vimu``); tests/test_cli.py runs each command once."""
     proc = subprocess.run([sys.executable, "-m", "vimu", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "fuse" in proc.stdout
+
+
+def test_summary_json_holds_numbers_and_the_bound_is_marked(magpie_dir, tmp_path, vimu):
+    """talbot_ugv_1 at 100 Hz: no numpy printout in the JSON; imu5's accel y residual sigma comes
+    out of the non-negative fit at exactly 0, which is marked, not shown as a measured zero."""
+    drive = magpie_dir / "talbot_ugv_1"
+    summary = tmp_path / "s.json"
+    proc = vimu(
+        "fuse", "--calib", str(magpie_dir / "kalibr_imu_chain.yaml"), "--rate", "100",
+        "--out", str(tmp_path / "v.csv"), "--summary", str(summary),
+        *[str(drive / f"imu{k}.csv") for k in range(1, 6)],
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    text = summary.read_text()
+    assert '"[' not in text and "..." not in text  # no array printed as a string
+    doc = json.loads(text)
+    assert doc["imus"][0]["cleaning"] == {
+        "n_raw": 7412,
+        "n_duplicates": 0,
+        "n_reordered": 0,
+        "max_backstep_ns": 0,
+    }
+    bound = {r["name"]: r["sigma_at_bound"] for r in doc["imus"]}
+    assert bound["imu5"] == ["accel y"] and doc["imus"][4]["accel_sigma"][1] == 0.0
+    assert "0*" in proc.stdout and "at the fit's bound" in proc.stdout
+    assert doc["warnings"] and "not observable" in doc["warnings"][0]
+    # The terminal: one short warning line pointing at the JSON, every line within 100 columns.
+    assert proc.stderr.strip() == (
+        "warning: angular acceleration about axis [-0.006, -0.018, +1.000] is not observable… (see s.json)"
+    )
+    assert max(len(line) for line in proc.stdout.splitlines()) <= 100

@@ -242,6 +242,6 @@ def run(args) -> int:
         if unidentified:
             print("  n.i. = not identified in IN's fit on that axis, so there is no fitted value to compare")
     for w in report.warnings if wide else grouped_warnings(report.warnings):
-        print(warning_line(w, wide=wide, pointer="(allan.json)"))
+        print(warning_line(w, wide=wide, pointer="(see allan.json)"))
     print(f"wrote allan.json, allan.png, imu.yaml to {out}")
     return 0

@@ -13,6 +13,7 @@ from vimu.core.errors import VimuError
 from vimu.datasets.kalibr import read_imu_chain
 from vimu.fusion.array import DEFAULT_RANK_TOL, build_array
 from vimu.fusion.fdir import FdirConfig, detectability
+from vimu.terminal import add_wide, paragraph, warning_line
 
 
 def register(sub) -> None:
@@ -38,6 +39,7 @@ def register(sub) -> None:
         metavar="S",
         help="FDIR window in s for the minimum detectable bias (default %(default)s)",
     )
+    add_wide(p)
     p.set_defaults(run=run)
 
 
@@ -103,19 +105,20 @@ def run(args) -> int:
         f"rank {maps.rank} at relative tolerance {array.rank_tol:g}"
     )
     for w in doc["warnings"]:
-        print(f"warning: {w}")
+        print(warning_line(w, wide=args.wide, pointer="(see --json)"))
     print(f"noise gain gyro:  {np.array2string(gains['gyro'], precision=3)}")
     print(f"noise gain accel: {np.array2string(gains['accel'], precision=3)}")
     fd = doc.get("fdir")
     if fd is None:
         print("FDIR: no noise densities in the calibration, no minimum detectable bias")
         return 0
-    print(
+    text = (
         f"FDIR at {fd['rate_hz']:g} Hz, window {fd['window_epochs']} epochs, {fd['far_per_hour']:g} "
         f"false alarms/h (calibration densities): minimum detectable bias (Pd {fd['pd']:g}) per axis "
         "x, y, z of each IMU's frame; "
         "isolability 1 = orthogonal to every other IMU's fault, 0 = indistinguishable"
     )
+    print(paragraph(text, wide=args.wide))
     for sensor, unit in (("gyro", "rad/s"), ("accel", "m/s^2")):
         s = fd[sensor]
         print(f"  {sensor}: parity dof {s['dof']}, {s['test']} test threshold {s['threshold']:.1f}")

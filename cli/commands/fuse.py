@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -10,11 +12,13 @@ import numpy as np
 from vimu.core.errors import VimuError
 from vimu.datasets.fault_truth import events_document, write_json
 from vimu.datasets.imu_csv import write_imu_csv
+from vimu.fusion.allan_report import json_safe
 from vimu.fusion.array import DEFAULT_RANK_TOL
 from vimu.fusion.fdir import fdir_fusion
 from vimu.fusion.timealign import DEFAULT_MAX_GAP_PERIODS
 from vimu.fusion.virtual import FusionConfig, FusionSummary, virtual_imu
 from vimu.members import add_fdir_arguments, fdir_config, format_fdir, load_streams
+from vimu.terminal import add_wide, table, warning_line
 
 
 def register(sub) -> None:
@@ -49,6 +53,7 @@ def register(sub) -> None:
     )
     p.add_argument("--events", type=Path, default=None, help="with --fdir: write the FDIR events JSON here")
     add_fdir_arguments(p)
+    add_wide(p)
     p.add_argument("imus", nargs="+", type=Path, metavar="IMU_CSV")
     p.set_defaults(run=run)
 
@@ -69,37 +74,46 @@ def _vec(values, precision: int) -> str:
     return np.array2string(np.asarray(values), precision=precision)
 
 
+def _sigmas(values, precision: int) -> str:
+    """[a b c] with an exact 0 (the NNLS bound) shown as 0*."""
+    if values is None:
+        return "-"
+    return "[" + " ".join("0*" if v == 0.0 else f"{v:.{precision}g}" for v in values) + "]"
+
+
 def format_summary(s: FusionSummary) -> str:
+    """The summary within 100 columns (the JSON of --summary holds every number)."""
     span = (s.t_stop_ns - s.t_start_ns) * 1e-9
     lines = [
         f"IMUs: {len(s.names)} ({', '.join(s.names)}), reference {s.reference}, clock: {s.clock}",
         f"time span: {span:.3f} s ({s.t_start_ns} .. {s.t_stop_ns} ns)",
-        f"epochs: {s.epochs_total} on the clock, {s.epochs_written} written, {s.epochs_reduced} fused from "
-        f"fewer IMUs (gaps), {s.epochs_dropped} left out (fewer than the minimum IMUs)",
+        f"epochs: {s.epochs_total} on the clock, {s.epochs_written} written; {s.epochs_reduced} fused from "
+        f"fewer IMUs (gaps), {s.epochs_dropped} left out (too few IMUs)",
         f"Y singular values [m]: {np.array2string(np.array(s.singular_values_Y), precision=4)}, "
         f"rank {s.rank_Y} at tolerance {s.rank_tol:g}",
-        f"noise gains (virtual sigma per unit IMU sigma) gyro: {_vec(s.gain_gyro, 3)}"
-        f"  accel: {np.array2string(np.array(s.gain_accel), precision=3)}",
+        f"noise gains (virtual sigma per unit IMU sigma): gyro {_vec(s.gain_gyro, 3)}, "
+        f"accel {_vec(s.gain_accel, 3)}",
     ]
     if s.static_window_s:
         lines.append(f"static biases removed over {s.static_window_s[1] - s.static_window_s[0]:.2f} s")
-    lines.append(
-        "per IMU: duplicates dropped, out-of-order sorted, gaps > limit (total s), epochs missing,"
-        " residual noise sigma gyro [rad/s] / accel [m/s^2]"
-    )
+    rows, at_bound = [], False
     for r in s.imus:
-        gs = "-" if r.gyro_sigma is None else np.array2string(np.array(r.gyro_sigma), precision=4)
-        acc = "-" if r.accel_sigma is None else np.array2string(np.array(r.accel_sigma), precision=3)
-        lines.append(
-            f"  {r.name}: {r.cleaning.n_duplicates} dup, {r.cleaning.n_reordered} reordered, {r.gaps} gaps "
-            f"({r.gap_total_s:.3f} s), {r.epochs_missing} missing, sigma {gs} / {acc}"
-        )
+        at_bound |= bool(r.sigma_at_bound())
+        rows.append(
+            [r.name, r.cleaning.n_duplicates, r.cleaning.n_reordered, r.gaps, f"{r.gap_total_s:.3f}",
+             r.epochs_missing, _sigmas(r.gyro_sigma, 4), _sigmas(r.accel_sigma, 3)]
+        )  # fmt: skip
+    headers = ["IMU", "dup", "reord.", "gaps", "gap s", "missing", "sigma gyro [rad/s]", "accel [m/s^2]"]
+    lines.append(table(headers, rows, right=(1, 2, 3, 4, 5)))
+    lines.append("(dup = duplicate stamps dropped, reord. = out-of-order sorted; sigma from the residuals)")
+    if at_bound:
+        lines.append("0* = at the fit's bound (sigma^2 >= 0): that axis's noise is not resolved, not zero")
     if s.virtual_gyro_sigma is not None:
         lines.append(
-            f"virtual IMU sigma from those estimates: gyro {_vec(s.virtual_gyro_sigma, 4)}"
-            f" rad/s, accel {np.array2string(np.array(s.virtual_accel_sigma), precision=3)} m/s^2"
-            f" ({s.residual_epochs} epochs with all IMUs)"
+            f"virtual IMU sigma from those ({s.residual_epochs} epochs with all IMUs): "
+            f"gyro {_vec(s.virtual_gyro_sigma, 4)} rad/s,"
         )
+        lines.append(f"  accel {_vec(s.virtual_accel_sigma, 3)} m/s^2")
     return "\n".join(lines)
 
 
@@ -117,11 +131,17 @@ def run(args) -> int:
         static_window=_static_window(args.static, t0),
     )
     fdir = None
-    if args.fdir:
-        fdir = fdir_fusion(streams, calibs, config, fdir_config(args), noise=args.fdir_noise)
-        result = fdir.fusion
-    else:
-        result = virtual_imu(streams, calibs, config)
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        if args.fdir:
+            fdir = fdir_fusion(streams, calibs, config, fdir_config(args), noise=args.fdir_noise)
+            result = fdir.fusion
+        else:
+            result = virtual_imu(streams, calibs, config)
+    caught = [str(w.message) for w in record]
+    pointer = f"(see {args.summary.name})" if args.summary else "(see --wide)"
+    for text in caught:
+        print(warning_line(text, wide=args.wide, pointer=pointer), file=sys.stderr)
     if len(result.samples) == 0:
         raise VimuError("no epoch could be fused (do the streams overlap in time?)", field="t")
     write_imu_csv(args.out, result.samples)
@@ -135,5 +155,6 @@ def run(args) -> int:
     if args.summary:
         doc = result.summary.to_dict() | ({"fdir": fdir.summary()} if fdir is not None else {})
         args.summary.parent.mkdir(parents=True, exist_ok=True)
-        args.summary.write_text(json.dumps(doc, indent=2, default=str))
+        doc["warnings"] = caught
+        args.summary.write_text(json.dumps(json_safe(doc), indent=2))
     return 0
