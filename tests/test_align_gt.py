@@ -97,7 +97,15 @@ def test_cli_on_talbot_ugv_1(magpie_dir, tmp_path, capsys):
     assert _angle_to_reference(doc) < 2.0
     # README: the calibrated gyro's angular speed matches Tango's (≈ 1.00), the raw one ≈ 0.86.
     assert abs(doc["speed_ratio_turning"] - 1.0) < 0.03
-    assert "clock offset" in capsys.readouterr().out
+    out_text = capsys.readouterr().out
+    assert "clock offset" in out_text and max(len(line) for line in out_text.splitlines()) <= 100
+    # Tango lost tracking for 17.3 s of the 68 s: the hole is named, not hidden in "overlap 43.5 s".
+    assert doc["ground_truth_holes"] == [
+        {"start_s": pytest.approx(22.2, abs=0.1), "length_s": pytest.approx(17.35, abs=0.01)}
+    ]
+    assert "ground truth holes inside the overlap: 1, 17.3 s without poses (17.3 s from 22.2 s" in out_text
+    # Repairs as text, not a Python dict.
+    assert "ground truth repairs: start duplicate rows dropped: 431;" in out_text and "{" not in out_text
 
     assert main(argv) == 0  # raw gyro: rotation direction unaffected, scale the raw one
     raw = yaml.safe_load(out.read_text())
@@ -141,6 +149,8 @@ def test_euroc_ground_truth_is_the_imu_frame(euroc_dir, tmp_path):
     imu = mav0 / "imu0" / "data.csv"
     assert main(["align-gt", "--imu", str(imu), "--gt", str(gt), "--out", str(out)]) == 0
     doc = yaml.safe_load(out.read_text())
+    assert doc["imu_name"] == "imu0" and doc["imu_frame"] == "imu0"  # the folder, not "data"
+    assert doc["ground_truth_holes"] == []
     assert abs(doc["offset_gt_imu_s"]) < 0.005
     assert np.degrees(Rotation.from_quat(doc["q_imu_gt_xyzw"]).magnitude()) < 0.2
     assert abs(doc["gyro_scale"] - 1.0) < 0.02 and doc["excitation_condition"] < 5

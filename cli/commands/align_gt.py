@@ -12,6 +12,7 @@ from vimu.core.errors import VimuError
 from vimu.datasets.ground_truth import read_ground_truth
 from vimu.datasets.imu_csv import read_imu_csv
 from vimu.fusion.extrinsics import GtImuAlignment, align_gt_imu
+from vimu.terminal import paragraph
 
 
 def register(sub) -> None:
@@ -46,6 +47,29 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
+def imu_name(path: Path) -> str:
+    """The IMU's name: the file stem, or for an ASL/EuRoC ``imu0/data.csv`` its folder's name."""
+    if path.stem == "data" and path.parent.name:
+        return path.parent.name
+    return path.stem
+
+
+def gt_holes(t_ns: np.ndarray, start_ns: int, stop_ns: int) -> list[tuple[float, float]]:
+    """Intervals of the ground truth within [start, stop] longer than max(0.5 s, 10 median steps):
+    (start s after the first ground-truth pose, length s)."""
+    dt = np.diff(t_ns)
+    if dt.size == 0:
+        return []
+    limit = max(0.5e9, 10 * float(np.median(dt)))
+    rows = np.flatnonzero((dt > limit) & (t_ns[1:] > start_ns) & (t_ns[:-1] < stop_ns))
+    return [(float((t_ns[i] - t_ns[0]) * 1e-9), float(dt[i] * 1e-9)) for i in rows]
+
+
+def repairs_text(repairs: dict) -> str:
+    """``{'start_duplicate_rows_dropped': 431}`` as ``start duplicate rows dropped: 431``."""
+    return "; ".join(f"{str(k).replace('_', ' ')}: {v:g}" for k, v in repairs.items())
+
+
 def format_result(r: GtImuAlignment) -> str:
     rot = Rotation.from_matrix(r.R_imu_gt)
     rotvec_deg = np.degrees(rot.as_rotvec())
@@ -57,30 +81,30 @@ def format_result(r: GtImuAlignment) -> str:
 
     return "\n".join(
         [
-            f"clock offset (t_imu = t_gt + offset): {r.offset_gt_imu_s:+.4f} s  "
-            f"(coarse {r.offset_coarse_s:+.4f} s; "
-            f"speed correlation {r.speed_correlation:.3f}, vector correlation {r.vector_correlation:.3f})",
+            f"clock offset (t_imu = t_gt + offset): {r.offset_gt_imu_s:+.4f} s "
+            f"(coarse {r.offset_coarse_s:+.4f} s)",
+            f"  speed correlation {r.speed_correlation:.3f}, vector correlation {r.vector_correlation:.3f}",
             f"rotation {r.gt_frame} -> {r.imu_frame} (omega_imu = R omega_gt): "
             f"q_xyzw = {np.array2string(r.q_imu_gt_xyzw, formatter=fmt)}",
-            f"  angle {r.rotation_angle_deg:.2f} deg, rotation vector [deg] "
-            f"{deg(rotvec_deg)}, "
-            f"yaw-pitch-roll (ZYX) [deg] {deg(ypr)}",
-            f"quality: residual angle RMS {r.residual_rms_deg:.2f} deg on turning epochs, residual "
-            f"{r.residual_rms_rad_s:.4f} rad/s RMS, {r.outliers_rejected} outlier epochs of "
-            f"{r.samples_used + r.outliers_rejected} rejected, overlap {r.overlap_s:.1f} s",
-            "excitation (RMS rate per principal axis) [rad/s] "
-            f"{np.array2string(r.excitation_rad_s, formatter=fmt)}, "
-            f"condition {r.excitation_condition:.1f}; rotation 1-sigma about those axes [deg] "
-            f"{deg(r.rotation_sigma_deg)}",
+            f"  angle {r.rotation_angle_deg:.2f} deg, rotation vector {deg(rotvec_deg)} deg",
+            f"  yaw-pitch-roll (ZYX) {deg(ypr)} deg",
+            f"quality: residual angle RMS {r.residual_rms_deg:.2f} deg on turning epochs, "
+            f"residual {r.residual_rms_rad_s:.4f} rad/s RMS,",
+            f"  {r.outliers_rejected} outlier epochs of {r.samples_used + r.outliers_rejected} rejected, "
+            f"overlap {r.overlap_s:.1f} s",
+            f"excitation (RMS rate per principal axis) {np.array2string(r.excitation_rad_s, formatter=fmt)} "
+            f"rad/s, condition {r.excitation_condition:.1f}",
+            f"  rotation 1-sigma about those axes {deg(r.rotation_sigma_deg)} deg",
             f"gyro scale {r.gyro_scale:.3f} (least squares), speed ratio on turning epochs "
-            f"{r.speed_ratio_turning:.3f}; gyro bias [rad/s] {np.array2string(r.gyro_bias, formatter=fmt)}",
+            f"{r.speed_ratio_turning:.3f}",
+            f"  gyro bias {np.array2string(r.gyro_bias, formatter=fmt)} rad/s",
         ]
     )
 
 
 def run(args) -> int:
-    imu = read_imu_csv(args.imu, name=args.name)
-    name = args.name or args.imu.stem
+    name = args.name or imu_name(args.imu)
+    imu = read_imu_csv(args.imu, name=name)
     calibrated = False
     if args.calib is not None:
         from vimu.datasets.kalibr import read_imu_chain
@@ -98,8 +122,20 @@ def run(args) -> int:
     if imu.cleaning is not None and (imu.cleaning.n_duplicates or imu.cleaning.n_reordered):
         print(f"IMU stamps: {imu.cleaning.describe()}")
     if gt.repairs:
-        print(f"ground truth repairs: {gt.repairs}")
+        print(paragraph(f"ground truth repairs: {repairs_text(gt.repairs)}"))
     print(format_result(result))
+    offset_ns = int(round(result.offset_gt_imu_s * 1e9))
+    start = max(int(gt.t_ns[0]), int(imu.t_ns[0]) - offset_ns)
+    stop = min(int(gt.t_ns[-1]), int(imu.t_ns[-1]) - offset_ns)
+    holes = gt_holes(gt.t_ns, start, stop)
+    if holes:
+        listed = ", ".join(f"{d:.1f} s from {t:.1f} s" for t, d in holes[:3])
+        more = f" and {len(holes) - 3} more" if len(holes) > 3 else ""
+        text = (
+            f"ground truth holes inside the overlap: {len(holes)}, {sum(d for _, d in holes):.1f} s "
+            f"without poses ({listed}{more}; s after the first pose)"
+        )
+        print(paragraph(text))
     if not calibrated:
         print(
             "note: gyro not calibrated (no --calib): rotation and offset are unaffected, "
@@ -113,6 +149,7 @@ def run(args) -> int:
             "calibration": None if args.calib is None else str(args.calib),
             "ground_truth": str(args.gt),
             "ground_truth_repairs": dict(gt.repairs),
+            "ground_truth_holes": [{"start_s": t, "length_s": d} for t, d in holes],
             "settings": {"max_offset_s": args.max_offset, "lowpass_hz": args.lowpass, "rate_hz": args.rate},
             **result.to_dict(),
         }
