@@ -53,8 +53,11 @@ SUMMARIES: dict[str, str] = {
 class _Parser(argparse.ArgumentParser):
     """argparse with its errors as one line plus where to look (the usage block is --help's)."""
 
+    command: str | None = None  # the top-level parser's named command (unknown options land there)
+
     def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+        prog = f"{self.prog} {self.command}" if self.command else self.prog
+        self.exit(2, f"{prog}: error: {' '.join(message.split())} (see {prog} --help)\n")
 
 
 def _named_command(argv: list[str]) -> str | None:
@@ -72,6 +75,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"vimu {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     named = _named_command(sys.argv[1:] if argv is None else argv)
+    parser.command = named
     for name in COMMANDS:
         if name == named:
             importlib.import_module(f"vimu.commands.{name.replace('-', '_')}").register(sub)

@@ -64,8 +64,20 @@ def load_sequence(config: RunConfig, *, progress: bool = True) -> Sequence:
 
 
 def build_source(seq: Sequence, config: RunConfig) -> ImuSource:
-    """The configured IMU source (``imu_source:`` through the registry) over ``seq``."""
-    return config.source.build(seq, config.noise)
+    """The configured IMU source (``imu_source:`` through the registry) over ``seq``; a
+    ``noise: file:IMU.yaml`` (a Kalibr IMU file, e.g. ``vimu allan``'s) is read here."""
+    from vimu.vio.imu_source import GivenNoise
+
+    kind, _, arg = config.noise.partition(":")
+    if kind != "file":
+        return config.source.build(seq, config.noise)
+    from vimu.datasets.noise_yaml import read_kalibr_imu_yaml
+
+    path = Path(arg)
+    if not path.is_file():
+        raise VimuError("file not found (noise: file:IMU.yaml)", source=path, field="noise")
+    densities, _ = read_kalibr_imu_yaml(path)
+    return config.source.build(seq, GivenNoise(densities, f"file {path}"))
 
 
 class SkippingLoader:

@@ -72,6 +72,10 @@ def test_argparse_errors_are_one_line_with_a_pointer(capsys):
     )
     assert main_exit(["allan", "in.csv", "--out", "o", "--rate", "fast"]) == 2
     assert _one_error_line(capsys).endswith("invalid float value: 'fast' (see vimu allan --help)")
+    assert main_exit(["allan", "in.csv", "--out", "o", "--colour"]) == 2  # unknown options: the top parser
+    assert _one_error_line(capsys) == (
+        "vimu allan: error: unrecognized arguments: --colour (see vimu allan --help)"
+    )
 
 
 def main_exit(argv: list[str]) -> int:

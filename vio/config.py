@@ -11,7 +11,7 @@ Schema (every key but ``dataset.path`` and ``imu_source`` has a default)::
     imu_source:
       virtual: [imu1, imu2, imu3, imu4, imu5]   # or  single: imu3  (vimu.vio.imu_source registry;
                                                 # virtual: {imus: [...], reference, weighted, rank_tol})
-    noise: allan                        # allan | calibration | preset:NAME
+    noise: allan                        # allan | calibration | preset:NAME | file:IMU.yaml
     init:
       window_s: 1.0                     # stationary window before the first keyframe
       align_window_s: 2.0               # frames a moving start's visual-inertial alignment uses (null: none)
@@ -231,6 +231,9 @@ def load(path: str | PathLike, overrides: list[str] | tuple[str, ...] = ()) -> R
         p = Path(str(raw["dataset"]["path"])).expanduser()
         if not p.is_absolute():
             raw["dataset"]["path"] = str((path.parent / p).resolve())
+        noise = str(raw.get("noise", ""))
+        if noise.startswith("file:") and not Path(noise[5:]).expanduser().is_absolute():
+            raw["noise"] = "file:" + str((path.parent / noise[5:]).resolve())
         chain = raw["dataset"].get("imu_chain")
         if chain and not Path(str(chain)).expanduser().is_absolute():
             raw["dataset"]["imu_chain"] = str((path.parent / str(chain)).resolve())

@@ -55,7 +55,7 @@ from vimu.fusion.virtual import FusionConfig, virtual_imu
 
 # An Allan fit of white noise needs τ up to a tenth of the record over several octaves.
 MIN_ALLAN_STATIC_S = 10.0
-NOISE_SOURCES = ("allan", "calibration", "preset")
+NOISE_SOURCES = ("allan", "calibration", "preset", "file")
 
 
 @dataclass
@@ -108,12 +108,24 @@ def rate_hz(samples: ImuSamples) -> float:
     return float(1e9 / np.median(np.diff(samples.t_ns)))
 
 
-def parse_noise(noise: str) -> tuple[str, str | None]:
-    """``"allan"``, ``"calibration"`` or ``"preset:NAME"`` → (kind, preset name)."""
+@dataclass(frozen=True)
+class GivenNoise:
+    """Densities read from a file (``noise: file:imu.yaml``, e.g. what ``vimu allan`` wrote), for the
+    source as a whole (for the virtual IMU: its own fit, not the members' through the fusion)."""
+
+    densities: NoiseDensities
+    origin: str
+
+
+def parse_noise(noise: str | GivenNoise) -> tuple[str, str | None]:
+    """``"allan"``, ``"calibration"``, ``"preset:NAME"`` or ``"file:PATH"`` → (kind, argument);
+    a :class:`GivenNoise` (the file already read) → ("given", None)."""
+    if isinstance(noise, GivenNoise):
+        return "given", None
     kind, _, arg = noise.partition(":")
-    if kind not in NOISE_SOURCES or (kind == "preset") != bool(arg):
+    if kind not in NOISE_SOURCES or (kind in ("preset", "file")) != bool(arg):
         raise VimuError(
-            f"unknown noise source {noise!r} (expected allan, calibration or preset:NAME)",
+            f"unknown noise source {noise!r} (expected allan, calibration, preset:NAME or file:IMU.yaml)",
             source="config",
             field="noise",
         )
@@ -164,6 +176,8 @@ def _allan(samples: ImuSamples, predicted: NoiseDensities | None) -> tuple[Noise
 def _noise_model(
     kind: str, samples: ImuSamples, predicted: NoiseDensities | None, what: str
 ) -> tuple[NoiseDensities, str, dict]:
+    if kind == "file":  # read by the caller (vimu.runs), which hands over a GivenNoise
+        raise VimuError("a noise file must be read first (vimu run reads it)", field="noise")
     if kind == "allan":
         got = _allan(samples, predicted)
         if got is not None:
@@ -197,14 +211,17 @@ class SingleImu(ImuSource):
     """One calibrated IMU of a sequence (see the module docstring)."""
 
     @classmethod
-    def from_sequence(cls, seq: Sequence, name: str, noise: str = "allan") -> SingleImu:
+    def from_sequence(cls, seq: Sequence, name: str, noise: str | GivenNoise = "allan") -> SingleImu:
         kind, preset = parse_noise(noise)
         raw, calib = _calibrated(seq, name)
         s = raw if raw.cleaning is not None else cleaned(raw)
         samples = shift_clock(correct(s, calib), calib.time_offset_s)
-        predicted = get_preset(preset).densities() if kind == "preset" else calib.noise
-        what = f"preset {preset}" if kind == "preset" else "calibration"
-        densities, origin, details = _noise_model(kind, samples, predicted, what)
+        if kind == "given":
+            densities, origin, details = noise.densities, noise.origin, {}
+        else:
+            predicted = get_preset(preset).densities() if kind == "preset" else calib.noise
+            what = f"preset {preset}" if kind == "preset" else "calibration"
+            densities, origin, details = _noise_model(kind, samples, predicted, what)
         return cls(
             name=name,
             frame=name,
@@ -226,7 +243,7 @@ class VirtualImu(ImuSource):
         cls,
         seq: Sequence,
         names: Seq[str],
-        noise: str = "allan",
+        noise: str | GivenNoise = "allan",
         config: FusionConfig | None = None,
         fdir: bool = False,
     ) -> VirtualImu:
@@ -258,7 +275,10 @@ class VirtualImu(ImuSource):
                 through("accel_walk", "accel"),
             )
         what = f"preset {preset} through the fusion" if kind == "preset" else "calibration through the fusion"
-        densities, origin, details = _noise_model(kind, result.samples, predicted, what)
+        if kind == "given":
+            densities, origin, details = noise.densities, noise.origin, {}
+        else:
+            densities, origin, details = _noise_model(kind, result.samples, predicted, what)
         schedule = []
         if fd is not None:
             details["fdir"] = fd.summary()
@@ -342,7 +362,7 @@ class SourceSpec(Protocol):
         """The ``imu_source:`` mapping this spec parses back from (``config.resolved.yaml``)."""
         ...
 
-    def build(self, seq: Sequence, noise: str) -> ImuSource:
+    def build(self, seq: Sequence, noise: str | GivenNoise) -> ImuSource:
         """The source over ``seq`` with noise model ``noise`` (see the module docstring)."""
         ...
 
@@ -387,7 +407,7 @@ def source_label(spec: object) -> str | None:
         return None
 
 
-def build_source(seq: Sequence, spec: object, noise: str = "allan") -> ImuSource:
+def build_source(seq: Sequence, spec: object, noise: str | GivenNoise = "allan") -> ImuSource:
     """Build an ``imu_source:`` mapping (or a parsed spec) over ``seq``."""
     parsed = spec if hasattr(spec, "build") else parse_source(spec)
     return parsed.build(seq, noise)
@@ -439,7 +459,7 @@ class SingleSpec:
     def to_config(self) -> dict:
         return {self.kind: self.imu}
 
-    def build(self, seq: Sequence, noise: str) -> ImuSource:
+    def build(self, seq: Sequence, noise: str | GivenNoise) -> ImuSource:
         return SingleImu.from_sequence(seq, self.imu, noise)
 
 
@@ -515,5 +535,5 @@ class VirtualSpec:
             return {self.kind: list(self.imus)}
         return {self.kind: {"imus": list(self.imus), **options}}
 
-    def build(self, seq: Sequence, noise: str) -> ImuSource:
+    def build(self, seq: Sequence, noise: str | GivenNoise) -> ImuSource:
         return VirtualImu.from_sequence(seq, self.imus, noise, self.fusion_config(), fdir=self.fdir)
