@@ -126,10 +126,7 @@ def plot_scaling(study: ScalingStudy, path: str | PathLike) -> Path:
         name, unit_paper, factor = PAPER_UNITS[q]
         fitted = np.array([r.fitted[q] for r in rows]) * factor
         mean = np.array([_mean(f) for f in fitted])
-        # Rows with no identified axis stay NaN (and are not plotted) without numpy's warning.
-        some = np.isfinite(fitted).any(axis=1)
-        lo, hi = np.full(len(rows), np.nan), np.full(len(rows), np.nan)
-        lo[some], hi[some] = np.nanmin(fitted[some], axis=1), np.nanmax(fitted[some], axis=1)
+        lo, hi = np.nanmin(fitted, axis=1), np.nanmax(fitted, axis=1)
         ok = np.isfinite(mean)
         ax.errorbar(
             ns[ok],
