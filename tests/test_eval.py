@@ -20,7 +20,7 @@ from vimu.core.errors import VimuError
 from vimu.core.sequence import PoseTrajectory
 from vimu.eval.align import Alignment, align, umeyama_posyaw
 from vimu.eval.metrics import evaluate
-from vimu.eval.report import write_report
+from vimu.eval.report import PLOT_FILES, write_report
 from vimu.eval.runs import load_runs, read_tum, run_label
 from vimu.eval.trajectory import to_evo
 
@@ -198,7 +198,7 @@ def test_clock_offset_is_applied_as_evo_does(gt):
     on_clock = evaluate(gt, traj(T_VIO, xyz, R), label="a").metrics
     # The same estimate stamped on a clock 1000 s behind: t_gt = t_est + 1000.
     late = traj(T_VIO - 1000.0, xyz, R)
-    with pytest.raises(VimuError, match="no stamps overlap"):
+    with pytest.raises(VimuError, match=r"no stamps match.*e\.g\. 999\.997 to start both together"):
         evaluate(gt, late, label="b")
     shifted = evaluate(gt, late, label="b", t_offset_est_gt_s=1000.0).metrics
     assert shifted.n_matched == on_clock.n_matched == len(T_VIO)
@@ -223,6 +223,11 @@ def test_rpe_over_distance_on_straight_path_with_scale_error():
         assert r.trans_m.median == pytest.approx(0.02 * r.delta_m, abs=0.02 * 0.026)
         assert r.trans_m.max <= 0.02 * (r.delta_m + 0.026)
         assert r.trans_m.min >= 0.02 * (0.9 * r.delta_m - 1e-6)
+    # KITTI-style: segments of 10..50 % of the 29.95 m path; every pair's error is 2 % of its own
+    # length, which is Δ or (near the end) down to 0.9 Δ: 2 % of Δ at most, 1.8 % at least.
+    assert [s.length_m for s in m.segments] == [3.0, 6.0, 9.0, 12.0, 15.0]
+    for s in m.segments:
+        assert 1.8 - 1e-9 <= s.trans_pct <= 2.0 * (1 + 0.026 / s.length_m) and s.rot_deg_per_100m < 1e-9
         assert r.rot_rad.max < 1e-12
 
 
@@ -249,8 +254,14 @@ def test_short_path_skips_long_rpe_with_a_note(gt, tmp_path):
         tmp_path, gt_source="gt.tum", gt_xyz=gt.positions_xyz, evaluations=[ev], deltas_m=(1, 5, 10)
     )
     row = next(line for line in files.report_md.read_text().splitlines() if line.startswith("| short |"))
-    assert row.endswith("| n/a | n/a |")
-    assert "RPE 10 m: no pose pair" in files.report_md.read_text()
+    # RPE 10 m is withheld with its reason; so are the percentages of a path this short (< 10 m).
+    assert row.endswith("| —² | —² | —¹ | —¹ |") and row.split(" | ")[3] == "—¹"
+    md = files.report_md.read_text()
+    assert (
+        "¹ the matched ground-truth path is 8.04 m, shorter than 10 m" in md
+        and "² no pose pair 10 m apart" in md
+    )
+    assert "RPE 10 m: no pose pair" in md
     assert json.loads(files.metrics_json.read_text())["configurations"][0]["rpe"][2]["trans_m"] is None
 
 
@@ -340,8 +351,8 @@ def test_report_compares_configurations_with_embedded_plots(drift_pair, tmp_path
     assert f"**{best['ape_trans_m']['rmse']:.4f}**" in md
     html = (out / "report.html").read_text()
     images = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
-    assert len(images) == 3
-    for name in ("trajectories_xy.png", "ape_over_time.png", "rpe_boxplots.png"):
+    assert len(images) == len(PLOT_FILES) == 8
+    for name in PLOT_FILES.values():
         png = (out / name).read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
         assert base64.b64encode(png).decode() in images
@@ -386,7 +397,9 @@ def test_missing_trajectory_names_the_file(drift_pair, tmp_path):
 
 def test_no_overlapping_stamps(gt, tmp_path):
     path = write_tum(tmp_path / "late.tum", T_EST + 1000.0, *ground_robot(T_EST - T0))
-    with pytest.raises(VimuError, match=r"late\.tum.*no stamps overlap"):
+    with pytest.raises(
+        VimuError, match=r"late\.tum.*no stamps match.*0 of 1200 .* the clocks differ; pass --t-offset"
+    ):
         evaluate(gt, read_tum(path), label="late", est_source=str(path))
 
 
