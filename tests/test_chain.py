@@ -54,3 +54,23 @@ def test_fuse_allan_run_eval_on_talbot_ugv_1(magpie_dir, tmp_path, capsys):
     # The ground truth has a 17 s hole (Tango lost tracking): 849 of the 1219 poses match.
     assert row["n_est"] == 1219 and row["n_matched"] == 849
     assert 60.0 < row["duration_s"] < 70.0 and (report / "report.html").is_file()
+    assert not row["frames"]["rotation_comparable"]  # Tango's device frame, not the rig body
+
+    # align-gt's YAML is eval's --gt-extrinsic: the rotation becomes comparable.
+    align = tmp_path / "align.yaml"
+    argv = ["align-gt", "--imu", imus[0], "--gt", str(drive), "--calib", calib, "--out", str(align)]
+    assert main(argv) == 0
+    report = tmp_path / "report_extrinsic"
+    argv = [
+        "eval",
+        "--gt",
+        str(drive / "gt.txt"),
+        str(run_dir),
+        "--out",
+        str(report),
+        "--gt-extrinsic",
+        str(align),
+    ]
+    assert main(argv) == 0
+    (row,) = json.loads((report / "metrics.json").read_text())["configurations"]
+    assert row["frames"]["rotation_comparable"] and row["n_matched"] == 849
