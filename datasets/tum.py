@@ -84,6 +84,8 @@ def read_tum(path: str | PathLike, *, world: str = "world", body: str = "body") 
     repair described in the module docstring.
     """
     path = Path(path)
+    if path.is_dir():
+        raise VimuError("is a folder, not a TUM file (t x y z qx qy qz qw)", source=path)
     if not path.is_file():
         raise VimuError("file not found", source=path)
     raw = path.read_text().splitlines()

@@ -99,3 +99,11 @@ def test_real_tango_gt(magpie_dir):
     assert traj.repairs == {"duplicate_rows_dropped": 431}
     assert len(traj) == 9189 - 431
     assert traj.t_ns[0] == 1713722594131355300
+
+
+def test_a_folder_is_not_a_tum_file(tmp_path):
+    from vimu.core.errors import VimuError
+    from vimu.datasets.tum import read_tum
+
+    with pytest.raises(VimuError, match=r"is a folder, not a TUM file \(t x y z qx qy qz qw\)"):
+        read_tum(tmp_path)
