@@ -41,7 +41,8 @@ def register(subparsers) -> None:
 
 
 def _announce(source) -> None:
-    print(f"IMU source: {source.description}; noise: {source.noise_origin}")
+    print(f"IMU source: {source.description}")
+    print(f"noise: {source.noise_origin}")
 
 
 def run(args: argparse.Namespace) -> int:
