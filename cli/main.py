@@ -50,6 +50,16 @@ SUMMARIES: dict[str, str] = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line plus where to look (the usage block is --help's)."""
+
+    command: str | None = None  # the top-level parser's named command (unknown options land there)
+
+    def error(self, message: str):
+        prog = f"{self.prog} {self.command}" if self.command else self.prog
+        self.exit(2, f"{prog}: error: {' '.join(message.split())} (see {prog} --help)\n")
+
+
 def _named_command(argv: list[str]) -> str | None:
     """The subcommand on the command line (the first non-option word), if it is one."""
     word = next((a for a in argv if not a.startswith("-")), None)
@@ -58,13 +68,14 @@ def _named_command(argv: list[str]) -> str | None:
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The parser for ``argv``: the named command's full parser, the others listed by summary."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="vimu",
         description="Fuse several MEMS IMUs into a virtual IMU and evaluate it in visual-inertial odometry.",
     )
     parser.add_argument("--version", action="version", version=f"vimu {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     named = _named_command(sys.argv[1:] if argv is None else argv)
+    parser.command = named
     for name in COMMANDS:
         if name == named:
             importlib.import_module(f"vimu.commands.{name.replace('-', '_')}").register(sub)

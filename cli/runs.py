@@ -23,10 +23,9 @@ from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import yaml
-
 from vimu.core.errors import VimuError
 from vimu.core.sequence import PoseTrajectory, Sequence
+from vimu.core.yamlfile import load_yaml_text
 from vimu.datasets import tum
 from vimu.vio.imu_source import ImuSource, source_label
 
@@ -65,8 +64,45 @@ def load_sequence(config: RunConfig, *, progress: bool = True) -> Sequence:
 
 
 def build_source(seq: Sequence, config: RunConfig) -> ImuSource:
-    """The configured IMU source (``imu_source:`` through the registry) over ``seq``."""
-    return config.source.build(seq, config.noise)
+    """The configured IMU source (``imu_source:`` through the registry) over ``seq``; a
+    ``noise: file:IMU.yaml`` (a Kalibr IMU file, e.g. ``vimu allan``'s) is read here."""
+    from vimu.vio.imu_source import GivenNoise
+
+    kind, _, arg = config.noise.partition(":")
+    if kind != "file":
+        return config.source.build(seq, config.noise)
+    from vimu.datasets.noise_yaml import read_kalibr_imu_yaml
+
+    path = Path(arg)
+    if not path.is_file():
+        raise VimuError("file not found (noise: file:IMU.yaml)", source=path, field="noise")
+    densities, _ = read_kalibr_imu_yaml(path)
+    return config.source.build(seq, GivenNoise(densities, f"file {path}"))
+
+
+class SkippingLoader:
+    """A camera loader that, with ``skip``, drops the frames it cannot decode (``run.skip_bad_frames``),
+    recording each one's index and error, instead of stopping the run; without, its error says so."""
+
+    def __init__(self, load: Callable[[int], object], skip: bool):
+        self.load = load
+        self.skip = skip
+        self.skipped: list[dict] = []
+
+    def __call__(self, index: int):
+        from vimu.vio.prefetch import SkipFrame
+
+        try:
+            return self.load(index)
+        except VimuError as err:
+            if not self.skip:
+                hint = f"{err.message}; vimu run --skip-bad-frames drops such frames and counts them"
+                raise VimuError(hint, source=err.source, field=err.field) from None
+            self.skipped.append({"frame": int(index), "error": str(err)})
+            raise SkipFrame from err
+
+    def summary(self) -> dict:
+        return {"count": len(self.skipped), "frames": self.skipped}
 
 
 def execute(seq: Sequence, source: ImuSource, config: RunConfig, *, progress: bool = True) -> RunResult:
@@ -74,7 +110,15 @@ def execute(seq: Sequence, source: ImuSource, config: RunConfig, *, progress: bo
     from vimu.vio.pipeline import run_dead_reckoning, run_vio
 
     if config.camera in seq.cameras:
-        return run_vio(seq, source, config.camera, progress=progress, **config.vio_kwargs())
+        cam = seq.cameras[config.camera]
+        loader = cam.images = SkippingLoader(cam.images, config.skip_bad_frames)
+        try:
+            result = run_vio(seq, source, config.camera, progress=progress, **config.vio_kwargs())
+        finally:
+            cam.images = loader.load
+        if config.skip_bad_frames:
+            result.stats["frames_skipped"] = loader.summary()
+        return result
     start = seq.time_span_ns()[0]
     common = {k: v for k, v in config.vio_kwargs().items() if k in ("init_window_s", "start_s", "duration_s")}
     return run_dead_reckoning(start, source, **common)
@@ -156,11 +200,13 @@ def _mapping(path: Path) -> dict:
     """The top-level mapping of a run folder's JSON or YAML file; {} when absent or not a mapping."""
     if not path.is_file():
         return {}
-    json_file = path.suffix == ".json"
+    if path.suffix != ".json":
+        doc = load_yaml_text(path.read_text(), path)
+        return doc if isinstance(doc, dict) else {}
     try:
-        doc = json.loads(path.read_text()) if json_file else yaml.safe_load(path.read_text())
-    except (json.JSONDecodeError, yaml.YAMLError) as err:
-        raise VimuError(f"not valid {'JSON' if json_file else 'YAML'}: {err}", source=path) from err
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise VimuError(f"not valid JSON: {err}", source=path) from err
     return doc if isinstance(doc, dict) else {}
 
 
