@@ -17,6 +17,7 @@ dead reckoning) → run folder. It sits above ``vimu.vio`` and ``vimu.datasets``
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from os import PathLike
@@ -124,8 +125,11 @@ def execute(seq: Sequence, source: ImuSource, config: RunConfig, *, progress: bo
     return run_dead_reckoning(start, source, **common)
 
 
-def run_record(config: RunConfig, source: ImuSource, result: RunResult) -> dict:
-    """The content of ``run.json``: what ran, on which source, and the result's counters."""
+def run_record(
+    config: RunConfig, source: ImuSource, result: RunResult, warned: list[str] | None = None
+) -> dict:
+    """The content of ``run.json``: what ran, on which source, the result's counters and the
+    warnings the run raised (whole: a terminal shows them cut to one line)."""
     return {
         "mode": result.mode,
         "label": config.label,
@@ -134,10 +138,17 @@ def run_record(config: RunConfig, source: ImuSource, result: RunResult) -> dict:
         "initialization": result.init,
         "stats": result.stats,
         **({"vision": result.vision.to_dict()} if result.vision is not None else {}),
+        "warnings": list(warned or []),
     }
 
 
-def write_run(out: str | PathLike, config: RunConfig, source: ImuSource, result: RunResult) -> Path:
+def write_run(
+    out: str | PathLike,
+    config: RunConfig,
+    source: ImuSource,
+    result: RunResult,
+    warned: list[str] | None = None,
+) -> Path:
     """Write the run folder ``out`` (see the module docstring); returns it."""
     from vimu.vio.config import dump
 
@@ -146,7 +157,7 @@ def write_run(out: str | PathLike, config: RunConfig, source: ImuSource, result:
     tum.write_tum(out / TRAJECTORY_FILE, result.trajectory)
     tum.write_tum(out / TRAJECTORY_SRC_FILE, result.trajectory_src)
     (out / TIMING_FILE).write_text(json.dumps(result.timing, indent=2))
-    (out / RUN_FILE).write_text(json.dumps(run_record(config, source, result), indent=2, default=str))
+    (out / RUN_FILE).write_text(json.dumps(run_record(config, source, result, warned), indent=2, default=str))
     dump(config, out / CONFIG_FILE)
     return out
 
@@ -158,6 +169,7 @@ class Executed:
     source: ImuSource
     result: RunResult
     directory: Path
+    warnings: list[str] = field(default_factory=list)  # whole texts, as in run.json
 
 
 def run_configuration(
@@ -169,13 +181,19 @@ def run_configuration(
     on_source: Callable[[ImuSource], object] | None = None,
 ) -> Executed:
     """Dataset (or the already loaded ``seq``) → IMU source → VIO or dead reckoning → run folder
-    ``out``. ``on_source`` is called with the built source before the (long) run starts."""
+    ``out``. ``on_source`` is called with the built source before the (long) run starts.
+
+    The library's warnings of the source and the run (an unobservable axis, poor vision health)
+    are recorded, written whole to ``run.json`` and returned in :attr:`Executed.warnings`."""
     seq = seq if seq is not None else load_sequence(config, progress=progress)
-    source = build_source(seq, config)
-    if on_source is not None:
-        on_source(source)
-    result = execute(seq, source, config, progress=progress)
-    return Executed(source, result, write_run(out, config, source, result))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        source = build_source(seq, config)
+        if on_source is not None:
+            on_source(source)
+        result = execute(seq, source, config, progress=progress)
+    warned = [" ".join(str(w.message).split()) for w in caught]
+    return Executed(source, result, write_run(out, config, source, result, warned), warned)
 
 
 # --- reading ---------------------------------------------------------------------------------

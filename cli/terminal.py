@@ -7,6 +7,7 @@ with a pointer to where its full text is.
 from __future__ import annotations
 
 import re
+import sys
 import textwrap
 
 WIDTH = 100
@@ -49,6 +50,12 @@ def warning_line(text: str, *, wide: bool = False, pointer: str = "") -> str:
     """``warning: text``, cut to one line of ``WIDTH`` (``pointer`` says where the rest is)."""
     line = f"warning: {' '.join(text.split())}"
     return line if wide else short(line, WIDTH, pointer)
+
+
+def print_warnings(texts: list[str], *, pointer: str = "", wide: bool = False) -> None:
+    """Each of ``texts`` as one :func:`warning_line` on stderr."""
+    for text in texts:
+        print(warning_line(text, wide=wide, pointer=pointer), file=sys.stderr)
 
 
 def paragraph(text: str, *, wide: bool = False) -> str:

@@ -106,3 +106,28 @@ def test_vio_on_real_stationary_euroc_frames_stays_put(euroc_dir, tmp_path, caps
     assert info["stats"]["zero_velocity_keyframes"] >= 3
     traj = read_tum(out / "trajectory_src.tum")
     assert np.linalg.norm(traj.p_world_body - traj.p_world_body[0], axis=1).max() < 0.02
+
+
+@pytest.mark.shared_data
+def test_run_warnings_are_one_line_and_kept_whole_in_run_json(magpie_dir, tmp_path, capsys):
+    # The five MagPIE IMUs sit nearly on a line: the virtual IMU warns of an unobservable
+    # angular-acceleration axis, in a sentence longer than a terminal line.
+    config = tmp_path / "virtual.yaml"
+    config.write_text(
+        yaml.safe_dump(
+            {
+                "dataset": {"path": str(magpie_dir / "talbot_ugv_1"), "format": "magpie"},
+                "imu_source": {"virtual": ["imu1", "imu2", "imu3", "imu4", "imu5"]},
+                "run": {"duration_s": 5},
+            }
+        )
+    )
+    out = tmp_path / "run"
+    assert main(["run", str(config), "--out", str(out), "--no-progress"]) == 0
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
+    kept = json.loads((out / "run.json").read_text())["warnings"]
+    assert err and len(err) == len(kept)
+    assert any("is not observable" in text for text in kept)
+    assert all(len(line) <= 100 for line in err)
+    cut = [line for line, text in zip(err, kept) if len(f"warning: {text}") > 100]
+    assert cut and all(line.endswith("(see run.json)") for line in cut)

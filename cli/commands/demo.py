@@ -62,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
     from vimu.datasets.synth.sequence import SynthConfig, write_synthetic
     from vimu.eval import evaluate_runs
     from vimu.eval.synth_plot import plot_floorplan
-    from vimu.runs import load_sequence, run_configuration
+    from vimu.runs import RUN_FILE, load_sequence, run_configuration
+    from vimu.terminal import print_warnings
     from vimu.vio.config import load
 
     out = Path(args.out)
@@ -87,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         config = load(path)
         seq = seq or load_sequence(config, progress=progress)
         done = run_configuration(config, out / "runs" / name, seq=seq, progress=progress, on_source=_announce)
+        print_warnings(done.warnings, pointer=f"(see {RUN_FILE})")
         run_dirs.append(done.directory)
 
     print("[3/3] evaluating against the ground truth")

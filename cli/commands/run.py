@@ -46,12 +46,14 @@ def _announce(source) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vimu.runs import run_configuration
+    from vimu.runs import RUN_FILE, run_configuration
+    from vimu.terminal import print_warnings
     from vimu.vio.config import load
 
     config = load(args.config, args.set + (["run.skip_bad_frames=true"] if args.skip_bad_frames else []))
     done = run_configuration(config, args.out, progress=not args.no_progress, on_source=_announce)
     result, t = done.result, done.result.timing
+    print_warnings(done.warnings, pointer=f"(see {RUN_FILE})")
     rtf = t.get("realtime_factor_vio") or t.get("realtime_factor_total")
     print(
         f"{result.mode}: {len(result.trajectory)} poses over {t['sequence_s']:.1f} s in {t['total_s']:.1f} s "
