@@ -283,11 +283,11 @@ class FrontEnd:
         self.undistorter = Undistorter(camera)
         self.width = self.undistorter.width
         self.height = self.undistorter.height
-        p = self.params
+        params = self.params
         # Tracking image: the frame, or a copy downscaled by the smallest integer factor that
         # brings it to max_width or less (INTER_AREA: a box filter, fast for integer factors;
         # a 1.6× one measured 20× slower than 2×).
-        factor = -(-self.width // p.max_width) if p.max_width else 1
+        factor = -(-self.width // params.max_width) if params.max_width else 1
         self.track_size = (self.width // factor, self.height // factor)
         tw, th = self.track_size
         self._scaled = self.track_size != (self.width, self.height)
@@ -295,20 +295,20 @@ class FrontEnd:
         self._s = np.array([self.width / tw, self.height / th])
         self.scale = float(self.width / tw)
         self._klt_args = {
-            "winSize": (p.klt_window, p.klt_window),
-            "maxLevel": p.klt_levels,
+            "winSize": (params.klt_window, params.klt_window),
+            "maxLevel": params.klt_levels,
             "criteria": (
                 cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,
-                p.klt_max_iterations,
-                p.klt_epsilon,
+                params.klt_max_iterations,
+                params.klt_epsilon,
             ),
         }
-        self._cell_w = tw / p.grid_cols
-        self._cell_h = th / p.grid_rows
+        self._cell_w = tw / params.grid_cols
+        self._cell_h = th / params.grid_rows
         self._border_mask = np.zeros((th, tw), np.uint8)
-        b = p.border_px
+        b = params.border_px
         self._border_mask[b : th - b, b : tw - b] = 255
-        r = int(math.ceil(p.min_distance_px))
+        r = int(math.ceil(params.min_distance_px))
         self._track_kernel = np.ones((2 * r + 1, 2 * r + 1), np.uint8) if r > 0 else None
         self._clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
         self._next_id = 0
@@ -558,7 +558,7 @@ class FrontEnd:
 
         Runs after detection; features born here are not in the last keyframe, so they count
         only when that keyframe had none (a camera outage ends: anchor the new tracks now)."""
-        p = self.params
+        params = self.params
         if self._kf_t is None:
             return True, 0.0
         _, i_kf, i_now = np.intersect1d(self._kf_ids, self._ids, assume_unique=True, return_indices=True)
@@ -568,18 +568,18 @@ class FrontEnd:
             else 0.0
         )
         dt = (t_ns - self._kf_t) * 1e-9
-        if dt < p.kf_min_interval_s:
+        if dt < params.kf_min_interval_s:
             return False, parallax
         if self._kf_ids.size:
             ratio = i_kf.size / self._kf_ids.size
         else:
             ratio = 0.0 if len(self._ids) else 1.0
         is_kf = (
-            parallax >= p.kf_min_parallax_px * self.scale  # parallax: full-resolution px
-            or ratio < p.kf_min_tracked_ratio
+            parallax >= params.kf_min_parallax_px * self.scale  # parallax: full-resolution px
+            or ratio < params.kf_min_tracked_ratio
             # fewer than kf_min_tracks of the keyframe's tracks left, and some were lost
-            or i_kf.size < min(p.kf_min_tracks, self._kf_ids.size)
-            or dt >= p.kf_max_interval_s
+            or i_kf.size < min(params.kf_min_tracks, self._kf_ids.size)
+            or dt >= params.kf_max_interval_s
         )
         return bool(is_kf), parallax
 
@@ -590,7 +590,7 @@ class FrontEnd:
         (strips of under-filled cells plus a margin) measured slower, 9.6 against 5.2 ms/frame
         at 640×480 (docs/frontend.md), because most cells are under-filled when detection runs
         and each strip is a call of its own."""
-        p = self.params
+        params = self.params
         mask = self._border_mask
         if len(self._ids) and self._track_kernel is not None:
             occupied = np.zeros_like(mask)
@@ -601,16 +601,16 @@ class FrontEnd:
             mask = np.where(cv2.dilate(occupied, self._track_kernel) > 0, 0, mask).astype(np.uint8)
         corners = cv2.goodFeaturesToTrack(
             image,
-            maxCorners=4 * p.max_features,
-            qualityLevel=p.quality_level,
-            minDistance=p.min_distance_px,
+            maxCorners=4 * params.max_features,
+            qualityLevel=params.quality_level,
+            minDistance=params.min_distance_px,
             mask=mask,
-            blockSize=p.block_size,
+            blockSize=params.block_size,
         )
         if corners is None:
             return np.zeros((0, 2))
         corners = corners.reshape(-1, 2).astype(np.float64)  # strongest first
-        n_cells = p.grid_cols * p.grid_rows
+        n_cells = params.grid_cols * params.grid_rows
         cell = self._cell_of(corners)
         existing = np.bincount(self._cell_of(self._uv_track), minlength=n_cells)
         # Rank of each corner within its cell (by strength), counting the cell's existing tracks.
@@ -619,14 +619,14 @@ class FrontEnd:
         rank = np.empty(cell.size, np.int64)
         rank[order] = np.arange(cell.size) - first
         rank += existing[cell]
-        allowed = np.flatnonzero(rank < p.max_per_cell)
+        allowed = np.flatnonzero(rank < params.max_per_cell)
         # Round-robin over cells: all first-in-cell corners, then all second ones, each by strength.
         allowed = allowed[np.lexsort((allowed, rank[allowed]))]
-        need = p.max_features - len(self._ids)
+        need = params.max_features - len(self._ids)
         return corners[allowed[:need]]
 
     def _cell_of(self, uv: np.ndarray) -> np.ndarray:
-        p = self.params
-        col = np.clip((uv[:, 0] / self._cell_w).astype(np.int64), 0, p.grid_cols - 1)
-        row = np.clip((uv[:, 1] / self._cell_h).astype(np.int64), 0, p.grid_rows - 1)
-        return row * p.grid_cols + col
+        params = self.params
+        col = np.clip((uv[:, 0] / self._cell_w).astype(np.int64), 0, params.grid_cols - 1)
+        row = np.clip((uv[:, 1] / self._cell_h).astype(np.int64), 0, params.grid_rows - 1)
+        return row * params.grid_cols + col
