@@ -12,9 +12,11 @@
 - blackout: the camera blacked out for 2 s mid-run; ATE against the clean run (target ≤ 2×).
 - resolution: the same hallway drive as JPEG files at 640×480 and at 1280×720 (rendered once
   into ``--frames-cache``, then decoded by the ASL reader's loader as on a recording), VIO with
-  the virtual IMU side by side: real-time factor over wall time including waiting for decoded
-  images, over CPU time (all threads; steadier on a shared machine), the front end's ms/frame
-  and ATE; 1280×720 with the default ``frontend.max_width`` and with full-resolution tracking
+  the virtual IMU side by side: front end ms/frame, back end s, and the real-time factor over
+  front end + back end (wall), over the whole run's wall time including waiting for decoded
+  images, over the main thread's CPU time and over the process's CPU time (all threads; CPU
+  time is steadier than wall time on a shared machine), and ATE; 1280×720 with the default
+  ``frontend.max_width`` and with full-resolution tracking
   (``max_width=0``). Target at 1280×720: ≥ 3× real time on 2 cores.
 
 Prints tables and writes ``OUT/bench_vio.json``.
@@ -135,9 +137,9 @@ def resolution(duration: float, seed: int, cache: Path, repeats: int) -> list[di
         for label, res, params in cases:
             seq = seqs[res]
             src = VirtualImu.from_sequence(seq, IMUS, "calibration")
-            cpu = time.process_time()
+            cpu, main = time.process_time(), time.thread_time()
             out = run_vio(seq, src, progress=False, frontend=params)
-            cpu = time.process_time() - cpu
+            cpu, main = time.process_time() - cpu, time.thread_time() - main
             t = out.timing
             n = t["frames"]
             rows.append(
@@ -148,6 +150,8 @@ def resolution(duration: float, seed: int, cache: Path, repeats: int) -> list[di
                     "rtf_wall": t["realtime_factor_total"],
                     "rtf_vio": t["realtime_factor_vio"],
                     "rtf_cpu": t["sequence_s"] / cpu,
+                    "rtf_main_cpu": t["sequence_s"] / main,
+                    "backend_s": t["backend"],
                     "frontend_ms": t["frontend"] / n * 1e3,
                     "backend_ms": t["backend"] / n * 1e3,
                     "wait_ms": t["image_load"] / n * 1e3,
@@ -160,8 +164,9 @@ def resolution(duration: float, seed: int, cache: Path, repeats: int) -> list[di
             )
             r = rows[-1]
             print(
-                f"{label:22s} rtf wall {r['rtf_wall']:5.2f} cpu {r['rtf_cpu']:5.2f}  front end "
-                f"{r['frontend_ms']:5.1f} ms/frame  ATE {r['ate_m']:.3f} m",
+                f"{label:22s} rtf vio {r['rtf_vio']:5.2f} wall {r['rtf_wall']:5.2f} main-thread cpu "
+                f"{r['rtf_main_cpu']:5.2f}  front end {r['frontend_ms']:5.1f} ms/frame  back end "
+                f"{r['backend_s']:5.1f} s  ATE {r['ate_m']:.3f} m",
                 flush=True,
             )
     return rows
@@ -226,16 +231,22 @@ def main() -> int:
             "(real-time factor = sequence s / processing s; target at 1280x720 >= 3):"
         )
         print(
-            f"{'case':22s} {'max_width':>9} {'rtf wall':>9} {'rtf cpu':>8} {'front end':>10} "
-            f"{'back end':>9} {'wait':>6} {'decode':>7} {'kf':>4} {'ATE m':>7}"
+            f"{'case':22s} {'max_width':>9} {'front end':>10} {'back end':>9} {'rtf vio':>8} "
+            f"{'rtf wall':>9} {'rtf main':>9} {'rtf cpu':>8} {'wait':>6} {'decode':>7} {'kf':>4} {'ATE m':>7}"
         )
+        print(f"{'':22s} {'':9s} {'ms/frame':>10} {'s':>9}")
         for r in rows:
             print(
-                f"{r['case']:22s} {r['max_width']:9d} {r['rtf_wall']:9.2f} {r['rtf_cpu']:8.2f} "
-                f"{r['frontend_ms']:10.1f} {r['backend_ms']:9.1f} {r['wait_ms']:6.1f} "
-                f"{r['decode_ms']:7.1f} {r['keyframes']:4d} {r['ate_m']:7.3f}"
+                f"{r['case']:22s} {r['max_width']:9d} {r['frontend_ms']:10.1f} {r['backend_s']:9.2f} "
+                f"{r['rtf_vio']:8.2f} {r['rtf_wall']:9.2f} {r['rtf_main_cpu']:9.2f} {r['rtf_cpu']:8.2f} "
+                f"{r['wait_ms']:6.1f} {r['decode_ms']:7.1f} {r['keyframes']:4d} {r['ate_m']:7.3f}"
             )
-        print("(front end, back end, wait = main thread ms/frame; decode = the prefetch thread's)")
+        print(
+            "(front end, wait: main thread ms/frame, decode: the prefetch thread's; back end: s in all.\n"
+            " Real-time factor = sequence s / s spent: vio = front end + back end (wall), wall = the\n"
+            " whole run, main = the main thread's CPU time (what two free cores give while the\n"
+            " decoder has the other one), cpu = the process's CPU time, every thread.)"
+        )
         report["load_average_after_resolution"] = os.getloadavg()
     if "realtime" in parts:
         report["realtime"] = realtime(args.duration)

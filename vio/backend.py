@@ -203,6 +203,7 @@ class VioBackend:
         self.imu_rate_hz = float(1e9 / np.median(np.diff(imu.t_ns))) if len(imu) > 1 else 1.0
         K = np.asarray(K, dtype=float)
         self.K = gtsam.Cal3_S2(K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2])
+        self._K_inv = np.linalg.inv(self.K.K())
         self.src_P_cam = pose3(R_src_cam, p_src_cam)
         self.pixel_noise = gtsam.noiseModel.Robust.Create(
             gtsam.noiseModel.mEstimator.Huber.Create(self.params.huber_k),
@@ -575,10 +576,12 @@ class VioBackend:
         self, a: tuple[int, np.ndarray, gtsam.Pose3], b: tuple[int, np.ndarray, gtsam.Pose3]
     ) -> float:
         """Angle between two observations' rays in world (cheap parallax test before triangulating)."""
-        Kinv = np.linalg.inv(self.K.K())
+        # Called for every unmapped track at every keyframe (~70 times per keyframe on the
+        # hallway): K⁻¹ once in ``__init__`` and a plain array, not inv + np.r_ per call (46 + 2×16
+        # of ~140 µs per call, docs/frontend.md).
         rays = []
         for _, z, pose in (a, b):
-            r = pose.compose(self.src_P_cam).rotation().matrix() @ (Kinv @ np.r_[z, 1.0])
+            r = pose.compose(self.src_P_cam).rotation().matrix() @ (self._K_inv @ np.array([z[0], z[1], 1.0]))
             rays.append(r / np.linalg.norm(r))
         return float(np.degrees(np.arccos(np.clip(rays[0] @ rays[1], -1.0, 1.0))))
 
