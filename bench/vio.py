@@ -6,8 +6,10 @@
 
 - accuracy: for each seed, VIO with imu3 alone and with the 5-IMU virtual IMU on the same
   images; SE(3)-aligned ATE (``vimu.eval``) side by side, and which is lower.
-- realtime: sequence duration / processing time (front end + back end; and including image
-  rendering), with the per-module seconds (target ≥ 2× on 2 cores).
+- realtime: sequence duration / processing time (front end + back end wall; the main thread's
+  CPU time; the whole run, rendering on the prefetch thread included), with the per-module
+  seconds (target ≥ 2× on 2 cores). Since frames render on the prefetch thread beside the
+  front and back end, their wall time includes what the renderer takes from them.
 - memory: peak RSS of a 60 s and a 300 s run, each in its own subprocess (target within 20%).
 - blackout: the camera blacked out for 2 s mid-run; ATE against the clean run (target ≤ 2×).
 - resolution: the same hallway drive as JPEG files at 640×480 and at 1280×720 (rendered once
@@ -93,8 +95,11 @@ def realtime(duration: float) -> dict:
     seq = synthesize(SynthConfig(duration_s=duration, seed=0)).sequence
     out = {}
     for name, src in sources(seq).items():
+        main = time.thread_time()
         res = run_vio(seq, src, progress=False)
-        out[name] = res.timing
+        # Frames are rendered on the prefetch thread while the front and back end run, so their
+        # wall time includes what the renderer takes from them; the main thread's CPU time does not.
+        out[name] = {**res.timing, "main_thread_cpu_s": time.thread_time() - main}
     return out
 
 
@@ -252,13 +257,14 @@ def main() -> int:
         report["realtime"] = realtime(args.duration)
         print("\nreal-time factor (sequence s / processing s; target >= 2):")
         print(
-            f"{'source':10} {'vio only':>9} {'incl. render':>13} {'frontend s':>11} "
-            f"{'backend s':>10} {'render s':>9}"
+            f"{'source':10} {'vio only':>9} {'main cpu':>9} {'incl. render':>13} {'frontend s':>11} "
+            f"{'backend s':>10} {'render s':>9} {'wait s':>7}"
         )
         for name, t in report["realtime"].items():
             print(
-                f"{name:10} {t['realtime_factor_vio']:9.2f} {t['realtime_factor_total']:13.2f} "
-                f"{t['frontend']:11.1f} {t['backend']:10.1f} {t['image_load']:9.1f}"
+                f"{name:10} {t['realtime_factor_vio']:9.2f} {t['sequence_s'] / t['main_thread_cpu_s']:9.2f} "
+                f"{t['realtime_factor_total']:13.2f} {t['frontend']:11.1f} {t['backend']:10.1f} "
+                f"{t['image_decode']:9.1f} {t['image_load']:7.1f}"
             )
             print(
                 "           backend:", {k[8:]: round(v, 2) for k, v in t.items() if k.startswith("backend.")}
