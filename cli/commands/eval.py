@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import warnings
 
 
 def _deltas(text: str) -> list[float]:
@@ -85,18 +86,25 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from vimu.eval.compare import evaluate_runs, terminal_table
     from vimu.runs import read_run, vision_summary
+    from vimu.terminal import print_warnings
 
-    result = evaluate_runs(
-        args.gt,
-        args.run_dirs,
-        args.out,
-        align=args.align,
-        max_diff_s=args.max_diff,
-        t_offset_s=args.t_offset,
-        deltas_m=args.delta,
-        gt_frame=args.gt_frame,
-        gt_extrinsic=args.gt_extrinsic,
-        progress=not args.no_progress,
+    # Each warning's whole text (e.g. why an RPE distance was skipped) is in metrics.json.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        result = evaluate_runs(
+            args.gt,
+            args.run_dirs,
+            args.out,
+            align=args.align,
+            max_diff_s=args.max_diff,
+            t_offset_s=args.t_offset,
+            deltas_m=args.delta,
+            gt_frame=args.gt_frame,
+            gt_extrinsic=args.gt_extrinsic,
+            progress=not args.no_progress,
+        )
+    print_warnings(
+        [" ".join(str(w.message).split()) for w in caught], wide=args.wide, pointer="(see metrics.json)"
     )
     if args.wide:
         print(terminal_table([e.metrics for e in result.evaluations], args.delta, wide=True))
