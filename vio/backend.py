@@ -87,6 +87,12 @@ class BackendParams:
         ``InitialPrior`` the stationary ones are its floors.
     gravity: m/s² (``MakeSharedU``: world Z up).
     relinearize_threshold, relinearize_skip: iSAM2 relinearization settings.
+    factorization: iSAM2's ``"qr"`` or ``"cholesky"``. QR: keyframes a frame apart on a quiet
+        virtual IMU give IMU factors of σ 6e-6 rad against priors of 1e-2, and Cholesky of that
+        Hessian (its condition number squared) failed as indeterminate at every keyframe
+        (46 smoother resets in 3 s, ``tests/test_vio_hallway.py``); QR works on the factors.
+    estimate_time_offset: estimate the camera's clock offset online and put the keyframes on
+        the IMU clock (``vimu.vio.timeoffset``); max_time_offset_s: its search range ±, s.
     """
 
     lag_s: float = 3.0
@@ -118,8 +124,17 @@ class BackendParams:
     gravity: float = GRAVITY
     relinearize_threshold: float = 0.01
     relinearize_skip: int = 1
+    factorization: str = "qr"
+    estimate_time_offset: bool = True
+    max_time_offset_s: float = 0.05
 
     def __post_init__(self) -> None:
+        if self.factorization not in ("qr", "cholesky"):
+            raise VimuError(
+                f"unknown factorization {self.factorization!r} (expected qr or cholesky)",
+                source="backend",
+                field="factorization",
+            )
         if self.smoother not in ("incremental", "batch"):
             raise VimuError(
                 f"unknown smoother {self.smoother!r} (expected incremental or batch)",
@@ -244,6 +259,7 @@ class VioBackend:
         isam = gtsam.ISAM2Params()
         isam.setRelinearizeThreshold(self.params.relinearize_threshold)
         isam.relinearizeSkip = self.params.relinearize_skip
+        isam.setFactorization(self.params.factorization.upper())
         return IncrementalFixedLagSmoother(self.params.lag_s, isam)
 
     def _t(self, t_ns: int) -> float:

@@ -11,15 +11,17 @@
   specific force, zero biases and velocity under a loose prior.
 
 ``ReinitPolicy`` and ``reinitialize`` are VINS-Mono's failure detection and recovery: when the
-camera stopped constraining the back end (no visual factors for ``max_imu_only_s``, a smoother
-reset, or a speed or bias the vehicle cannot have), the visual part is rebuilt from the
+camera stopped constraining the back end (no visual factors for ``max_imu_only_s``, or a speed
+or bias the vehicle cannot have), the visual part is rebuilt from the
 current frames while the IMU state is kept: the back end restarts its smoother at the newest
 keyframe with the old smoother's marginal covariances as priors (``VioBackend.restart``) and
 drops every track and landmark, so new landmarks come only from frames after the failure,
 with gates that still remember how long the pose went without a visual update. (Aligning the
 recent frames with the IMU again, as the first initialization does, was tried: after such a
 restart iSAM2 reported the next keyframes indeterminate — 2 smoother resets in 15 s of the
-hallway, seed 0 — for a cause not found yet; keeping the IMU state has none.)
+hallway, seed 0 — for a cause not found yet; keeping the IMU state has none.) A smoother
+reset rebuilds the visual part by itself and is counted as a reset only. After any rebuild the
+next one waits until the new visual part had its chance (``ReinitPolicy.may_trigger``).
 
 Both return records (``Initialization``, ``Reinitialization``); the pipeline reports them.
 """
@@ -181,23 +183,32 @@ class ReinitPolicy:
     """When the visual part is rebuilt. max_imu_only_s: s without visual factors.
     max_speed_m_s: a speed above this is implausible for the vehicle. max_gyro_bias_rad_s,
     max_accel_bias_m_s2: estimated biases beyond these are implausible for a MEMS part.
-    cooldown_s: s after one re-initialization before the next may trigger (the new landmarks
-    need a few keyframes of parallax). min_tracks: front-end tracks the current frame needs
-    (in a blackout there is nothing to rebuild from)."""
+    cooldown_s: s after a rebuild (a re-initialization or a smoother reset, which drops the
+    landmarks too) before the next may trigger. retry_s: s after a rebuild whose new visual
+    part created no landmark before another may trigger (new landmarks need a few keyframes of
+    parallax; rebuilding again before that only throws them away). min_tracks: front-end
+    tracks the current frame needs (in a blackout there is nothing to rebuild from)."""
 
     max_imu_only_s: float = 1.0
     max_speed_m_s: float = 5.0
     max_gyro_bias_rad_s: float = 0.1
     max_accel_bias_m_s2: float = 1.0
     cooldown_s: float = 1.0
+    retry_s: float = 5.0
     min_tracks: int = 20
 
-    def reason(self, imu_only_s: float, reset: bool, had_landmarks: bool, state: KeyframeState) -> str | None:
-        """Why the visual part must be rebuilt now (None: it need not). ``had_landmarks``:
+    def may_trigger(self, since_rebuild_s: float, new_landmarks: int) -> bool:
+        """Whether the visual part rebuilt ``since_rebuild_s`` ago, which has created
+        ``new_landmarks`` since, had its chance."""
+        if since_rebuild_s < self.cooldown_s:
+            return False
+        return new_landmarks > 0 or since_rebuild_s >= self.retry_s
+
+    def reason(self, imu_only_s: float, had_landmarks: bool, state: KeyframeState) -> str | None:
+        """Why the visual part must be rebuilt now (None: it need not). ``imu_only_s``: s
+        without visual factors (counted from the last rebuild at most). ``had_landmarks``:
         whether the run ever created one (a still start followed by slow motion has none to
         lose; its first landmarks only wait for parallax)."""
-        if reset:
-            return "smoother reset"
         if had_landmarks and imu_only_s > self.max_imu_only_s:
             return f"no visual factors for {imu_only_s:.1f} s"
         speed = float(np.linalg.norm(state.v_world))

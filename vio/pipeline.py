@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -34,6 +34,7 @@ from vimu.vio.health import HealthThresholds, VisionHealth, VisionHealthWarning
 from vimu.vio.imu_source import ImuSource
 from vimu.vio.initializer import Reinitialization, ReinitPolicy, Rig, initialize, reinitialize
 from vimu.vio.prefetch import prefetch
+from vimu.vio.timeoffset import TimeOffsetEstimator
 from vimu.vio.vialign import AlignmentParams
 
 DEFAULT_REINIT = ReinitPolicy()
@@ -144,6 +145,9 @@ def run_vio(
     """
     model = seq.require_camera_model(camera)
     cam = seq.cameras[camera]
+    if cam.time_offset_s:  # frame stamps onto the IMU (body) clock: t_body = t_cam + offset
+        shift = np.int64(round(cam.time_offset_s * 1e9))
+        cam = replace(cam, t_ns=cam.t_ns + shift, time_offset_s=0.0)
     t_first, t_last = _span(cam.t_ns, source, init_window_s, start_s, duration_s)
     frames = np.flatnonzero((cam.t_ns >= t_first) & (cam.t_ns <= t_last))
     if frames.size < 2:
@@ -184,8 +188,12 @@ def run_vio(
     if init.message:
         warnings.warn(init.message, stacklevel=2)
     be.initialize(t0, init.state, stationary=init.stationary, prior=init.prior)
+    # The camera's clock against the IMU's, from the camera's and the gyro's rotations.
+    clock = None
+    if be.params.estimate_time_offset:
+        clock = TimeOffsetEstimator(source.samples, R_src_cam, max_offset_s=be.params.max_time_offset_s)
     reinits: list[Reinitialization] = []
-    resets, last_reinit = 0, t0
+    resets, rebuilt_at, landmarks_at = 0, t0, 0
     last_kf = t0
     wall = time.perf_counter()
     # The first frame went through the front end with the initialization window: tracks start there.
@@ -196,21 +204,30 @@ def run_vio(
         obs = _process(fe, cam, i, image, image_filter, timing)
         tac = time.perf_counter()
         t = int(cam.t_ns[i])
+        if clock is not None:
+            clock.add_frame(t, obs.track_ids, obs.xy)
         if obs.is_keyframe or (t - last_kf) >= max_keyframe_interval_s * 1e9:
-            state = be.add_keyframe(t, obs.track_ids, obs.uv)
+            # The keyframe on the IMU clock (never before the previous one: the estimate moves).
+            t_imu = t if clock is None else max(t + clock.offset_ns, be.t_ns[-1] + 1_000_000)
+            state = be.add_keyframe(t_imu, obs.track_ids, obs.uv)
             last_kf = t
-            reset = be.stats["smoother_resets"] > resets
-            resets = be.stats["smoother_resets"]
-            reason = None
-            # Rebuilding needs something to rebuild from: tracks in the current frame.
-            can = reinit is not None and len(obs.track_ids) >= reinit.min_tracks
-            if can and (reset or (t - last_reinit) >= reinit.cooldown_s * 1e9):
-                reason = reinit.reason(be.imu_only_s, reset, be.stats["landmarks"] > 0, state)
-            if reason is not None:
-                record = reinitialize(reason, state)
-                be.restart(record.state)
-                reinits.append(record)
-                last_reinit = t
+            if be.stats["smoother_resets"] > resets:
+                # The reset dropped the landmarks and anchored a new smoother: a rebuild already.
+                resets, rebuilt_at, landmarks_at = be.stats["smoother_resets"], t, be.stats["landmarks"]
+            # Rebuilding needs something to rebuild from: tracks in the current frame, and a
+            # visual part that had its chance since the last rebuild.
+            elif (
+                reinit is not None
+                and len(obs.track_ids) >= reinit.min_tracks
+                and reinit.may_trigger((t - rebuilt_at) * 1e-9, be.stats["landmarks"] - landmarks_at)
+            ):
+                imu_only_s = min(be.imu_only_s, (t - rebuilt_at) * 1e-9)
+                reason = reinit.reason(imu_only_s, be.stats["landmarks"] > 0, state)
+                if reason is not None:
+                    record = reinitialize(reason, state)
+                    be.restart(record.state)
+                    reinits.append(record)
+                    rebuilt_at, landmarks_at = t, be.stats["landmarks"]
         timing["backend"] += time.perf_counter() - tac
     total = time.perf_counter() - wall
     traj_src = _trajectory(be.states, source.frame)
@@ -231,6 +248,11 @@ def run_vio(
     )
     stats = dict(be.stats)
     stats["reinitializations"] = [r.as_dict() for r in reinits]
+    if clock is not None:
+        stats["time_offset"] = {
+            "estimated_s": clock.offset_s,
+            "history": [{"t_ns": t, "offset_s": o} for t, o in clock.history],
+        }
     stats["noise_inflation"] = be.params.noise_inflation
     stats["noise_source"] = source.noise.__dict__
     stats["noise_used"] = be.noise_used.__dict__
