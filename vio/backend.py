@@ -93,6 +93,8 @@ class BackendParams:
         (46 smoother resets in 3 s, ``tests/test_vio_hallway.py``); QR works on the factors.
     estimate_time_offset: estimate the camera's clock offset online and put the keyframes on
         the IMU clock (``vimu.vio.timeoffset``); max_time_offset_s: its search range ±, s.
+    estimate_intrinsics: refine fx, fy, cx, cy, k1 of a radtan camera online from fast turns
+        and the gyro (``vimu.vio.intrinsics``; needs ``estimate_time_offset``).
     """
 
     lag_s: float = 3.0
@@ -127,6 +129,7 @@ class BackendParams:
     factorization: str = "qr"
     estimate_time_offset: bool = True
     max_time_offset_s: float = 0.05
+    estimate_intrinsics: bool = True
 
     def __post_init__(self) -> None:
         if self.factorization not in ("qr", "cholesky"):

@@ -73,6 +73,7 @@ class TimeOffsetEstimator:
     step_s: float = 0.001
     offset_s: float = 0.0
     history: list[tuple[int, float]] = field(default_factory=list)
+    gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
     _t: list[tuple[int, int]] = field(default_factory=list)
     _theta: list[np.ndarray] = field(default_factory=list)
     _since: float = 0.0
@@ -114,22 +115,29 @@ class TimeOffsetEstimator:
         t = self.imu.t_ns
         return np.stack([np.interp(t_ns, t, self._cum[:, k]) for k in range(3)], axis=-1)
 
-    def _cost(self, shifts: np.ndarray, ta: np.ndarray, tb: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        """Residual sum of squares per shift [s], a constant gyro bias solved at each."""
-        out = np.empty(len(shifts))
+    def _fit(
+        self, shift: float, ta: np.ndarray, tb: np.ndarray, theta: np.ndarray
+    ) -> tuple[float, np.ndarray]:
+        """Residual sum of squares at ``shift`` [s] and the constant gyro bias (3,) solved there."""
         dt = (tb - ta) * 1e-9
-        for k, s in enumerate(shifts):
-            g = self._gyro_rotation(tb + s * 1e9) - self._gyro_rotation(ta + s * 1e9)
-            bias = ((g - theta) * dt[:, None]).sum(0) / (dt**2).sum()
-            out[k] = float(((g - bias * dt[:, None] - theta) ** 2).sum())
-        return out
+        g = self._gyro_rotation(tb + shift * 1e9) - self._gyro_rotation(ta + shift * 1e9)
+        bias = ((g - theta) * dt[:, None]).sum(0) / (dt**2).sum()
+        return float(((g - bias * dt[:, None] - theta) ** 2).sum()), bias
+
+    def imu_rotation(self, ta_ns: np.ndarray, tb_ns: np.ndarray) -> np.ndarray:
+        """The gyro's rotation vectors (n, 3) rad in ``src`` between the camera stamps ``ta_ns``
+        and ``tb_ns`` (n,), on the IMU clock with the current offset and bias (small angles)."""
+        ta = np.asarray(ta_ns, dtype=float) + self.offset_s * 1e9
+        tb = np.asarray(tb_ns, dtype=float) + self.offset_s * 1e9
+        g = self._gyro_rotation(tb) - self._gyro_rotation(ta)
+        return g - self.gyro_bias * ((tb - ta) * 1e-9)[:, None]
 
     def _estimate(self) -> bool:
         ta = np.array([a for a, _ in self._t], dtype=float)
         tb = np.array([b for _, b in self._t], dtype=float)
         theta = np.array(self._theta)
         shifts = np.arange(-self.max_offset_s, self.max_offset_s + 0.5 * self.step_s, self.step_s)
-        cost = self._cost(shifts, ta, tb, theta)
+        cost = np.array([self._fit(s, ta, tb, theta)[0] for s in shifts])
         k = int(np.argmin(cost))
         if k in (0, len(shifts) - 1):  # no minimum inside the range: keep what we had
             return False
@@ -138,6 +146,7 @@ class TimeOffsetEstimator:
         if curvature <= 0:
             return False
         self.offset_s = float(shifts[k] + 0.5 * self.step_s * (c0 - c2) / curvature)
+        self.gyro_bias = self._fit(self.offset_s, ta, tb, theta)[1]
         self.history.append((int(tb[-1]), self.offset_s))
         return True
 
