@@ -93,9 +93,9 @@ def main() -> None:
     print(f"sets: {args.set}")
     print(
         "| variant | source | keyframes | with visual factors | landmarks | rejected | reinit | resets "
-        "| path [m] | ATE [m] | ATE [% path] | rot [deg] | time offset [ms] | wall [s] |"
+        "| path [m] | ATE [m] | ATE [% path] | rot [deg] | time offset [ms] | fx fy cx cy k1 (fits) | wall [s] |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.only.split(","):
         variant = _exact(seq, truth, VARIANTS[name])
         tic = time.perf_counter()
@@ -115,11 +115,15 @@ def main() -> None:
             else:
                 first = ""
             offset = f"{1e3 * s['time_offset']['estimated_s']:.1f}{first}"
+        intr = "–"
+        if s.get("intrinsics"):
+            f = s["intrinsics"][-1]
+            intr = f"{f['fx']:.1f} {f['fy']:.1f} {f['cx']:.1f} {f['cy']:.1f} {f['k1']:.4f} ({len(s['intrinsics'])})"
         print(
             f"| {name} | {args.source} | {v.keyframes} | {100 * v.visual_fraction:.0f}% | {s['landmarks']} | "
             f"{s['rejected_triangulations']} | {v.reinitializations} | {v.smoother_resets} | "
             f"{m.gt_path_length_m:.2f} | {m.ape_trans_m.rmse:.3f} | {m.ate_rmse_pct_of_path:.2f} | "
-            f"{np.degrees(m.ape_rot_rad.rmse):.2f} | {offset} | {wall:.0f} |",
+            f"{np.degrees(m.ape_rot_rad.rmse):.2f} | {offset} | {intr} | {wall:.0f} |",
             flush=True,
         )
 

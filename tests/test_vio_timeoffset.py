@@ -30,8 +30,9 @@ def test_frame_rotation_is_exact_for_a_pure_rotation():
     rays = np.c_[rng.uniform(-0.8, 0.8, (200, 2)), np.ones(200)]
     R_a_b = Rotation.from_rotvec([0.02, -0.05, 0.01])
     in_b = rays @ R_a_b.as_matrix()  # rays of a seen from b: R_b_a r_a, row-wise
-    rv = frame_rotation(rays[:, :2], in_b[:, :2] / in_b[:, 2:])
+    rv, parallax = frame_rotation(rays[:, :2], in_b[:, :2] / in_b[:, 2:])
     np.testing.assert_allclose(rv, R_a_b.as_rotvec(), atol=1e-9)
+    assert parallax < 1e-9
 
 
 @pytest.mark.parametrize("true_offset_s", [-0.0139, 0.008])

@@ -87,14 +87,18 @@ class BackendParams:
         ``InitialPrior`` the stationary ones are its floors.
     gravity: m/s² (``MakeSharedU``: world Z up).
     relinearize_threshold, relinearize_skip: iSAM2 relinearization settings.
-    factorization: iSAM2's ``"qr"`` or ``"cholesky"``. QR: keyframes a frame apart on a quiet
-        virtual IMU give IMU factors of σ 6e-6 rad against priors of 1e-2, and Cholesky of that
-        Hessian (its condition number squared) failed as indeterminate at every keyframe
-        (46 smoother resets in 3 s, ``tests/test_vio_hallway.py``); QR works on the factors.
+    factorization: iSAM2's ``"cholesky"`` (fast) or ``"qr"``. After a smoother reset the back
+        end continues on QR whatever this says: keyframes a frame apart on a quiet virtual IMU
+        give IMU factors of σ 6e-6 rad against priors of 1e-2, and Cholesky of that Hessian
+        (the factors' condition number squared) failed as indeterminate at every keyframe
+        (46 smoother resets in 3 s, ``tests/test_vio_hallway.py``'s moving start); QR, on the
+        factors themselves, ran it without one. QR costs ~2-3× the smoother time, hence not
+        the default.
     estimate_time_offset: estimate the camera's clock offset online and put the keyframes on
         the IMU clock (``vimu.vio.timeoffset``); max_time_offset_s: its search range ±, s.
     estimate_intrinsics: refine fx, fy, cx, cy, k1 of a radtan camera online from fast turns
-        and the gyro (``vimu.vio.intrinsics``; needs ``estimate_time_offset``).
+        and the gyro (``vimu.vio.intrinsics``; needs ``estimate_time_offset``). Off by default:
+        on the ``realsense`` preset it pulled fy 2.6 % away from the truth (docs/vio.md).
     """
 
     lag_s: float = 3.0
@@ -126,10 +130,10 @@ class BackendParams:
     gravity: float = GRAVITY
     relinearize_threshold: float = 0.01
     relinearize_skip: int = 1
-    factorization: str = "qr"
+    factorization: str = "cholesky"
     estimate_time_offset: bool = True
     max_time_offset_s: float = 0.05
-    estimate_intrinsics: bool = True
+    estimate_intrinsics: bool = False
 
     def __post_init__(self) -> None:
         if self.factorization not in ("qr", "cholesky"):
@@ -249,6 +253,7 @@ class VioBackend:
         self.timing = {"imu_preintegration": 0.0, "visual_factors": 0.0, "smoother_update": 0.0}
         self._last_uv: dict[int, np.ndarray] = {}
         self._last_f_mean: np.ndarray | None = None
+        self._robust = self.params.factorization == "qr"  # QR from the first reset on
 
     # -- smoother ---------------------------------------------------------------------------
 
@@ -262,7 +267,7 @@ class VioBackend:
         isam = gtsam.ISAM2Params()
         isam.setRelinearizeThreshold(self.params.relinearize_threshold)
         isam.relinearizeSkip = self.params.relinearize_skip
-        isam.setFactorization(self.params.factorization.upper())
+        isam.setFactorization("QR" if self._robust else self.params.factorization.upper())
         return IncrementalFixedLagSmoother(self.params.lag_s, isam)
 
     def _t(self, t_ns: int) -> float:
@@ -654,5 +659,6 @@ class VioBackend:
     def _reset(self) -> None:
         """Restart the smoother at the newest keyframe with loose priors from its last estimate."""
         self.stats["smoother_resets"] += 1
+        self._robust = True
         # The estimate was sound until the update failed: a tight velocity prior keeps it.
         self._anchor(len(self.t_ns) - 1, self.states[-1], 0.1, None)

@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from vimu.core.sequence import CameraModel
 from vimu.vio.camera import Undistorter
-from vimu.vio.timeoffset import TimeOffsetEstimator
+from vimu.vio.timeoffset import TimeOffsetEstimator, frame_rotation
 
 
 def _model(written: CameraModel, q: np.ndarray) -> CameraModel:
@@ -58,11 +58,14 @@ class IntrinsicsEstimator:
     R_src_cam: np.ndarray
     min_rate_rad_s: float = 0.5
     points_per_pair: int = 40
-    min_pairs: int = 40
+    min_pairs: int = 20
     max_pairs: int = 200
     max_focal_rel: float = 0.05
     max_center_px: float = 30.0
     max_k1: float = 0.2
+    prior_focal_rel: float = 0.01
+    prior_center_px: float = 3.0
+    prior_k1: float = 0.02
     model: CameraModel | None = None
     history: list[tuple[int, dict]] = field(default_factory=list)
     _pairs: list[tuple[int, int, np.ndarray, np.ndarray]] = field(default_factory=list)
@@ -86,6 +89,11 @@ class IntrinsicsEstimator:
         theta = self.clock.imu_rotation(np.array([last[0]]), np.array([t_ns]))[0]
         if np.linalg.norm(theta) / ((t_ns - last[0]) * 1e-9) < self.min_rate_rad_s:
             return False
+        # Only what a pure rotation explains (translation parallax would bias the fit).
+        written = Undistorter(self.written)
+        fit = frame_rotation(written.normalized(last[2][ia]), written.normalized(np.asarray(uv_raw)[ib]))
+        if fit is None or fit[1] > self.clock.max_parallax_rad:
+            return False
         pick = self._rng.choice(len(ia), self.points_per_pair, replace=False)
         self._pairs.append((last[0], int(t_ns), last[2][ia[pick]], np.asarray(uv_raw)[ib[pick]]))
         if len(self._pairs) > self.max_pairs:
@@ -105,14 +113,19 @@ class IntrinsicsEstimator:
         uv_a = np.concatenate([p[2] for p in self._pairs])
         uv_b = np.concatenate([p[3] for p in self._pairs])
 
-        def residual(q: np.ndarray) -> np.ndarray:
-            und = Undistorter(_model(self.written, q))
-            rays = np.c_[und.normalized(uv_a), np.ones(len(uv_a))]
-            in_b = np.einsum("nji,nj->ni", R, rays)  # R_cb_ca r_a = R_ca_cbᵀ r_a
-            return (und.distort(in_b[:, :2] / in_b[:, 2:]) - uv_b).ravel()
-
         w = self.written
         q0 = _vector(w)
+        # A prior at the written values with a factory calibration's spread: what the pans do
+        # not observe (pitch is rare in a hand-held walk: fy) stays where it was written.
+        prior_sigma = np.array([w.fx, w.fy, 0.0, 0.0, 0.0]) * self.prior_focal_rel
+        prior_sigma[2:] = [self.prior_center_px, self.prior_center_px, self.prior_k1]
+
+        def residual(q: np.ndarray) -> np.ndarray:
+            und = Undistorter(_model(w, q))
+            rays = np.c_[und.normalized(uv_a), np.ones(len(uv_a))]
+            in_b = np.einsum("nji,nj->ni", R, rays)  # R_cb_ca r_a = R_ca_cbᵀ r_a
+            return np.r_[(und.distort(in_b[:, :2] / in_b[:, 2:]) - uv_b).ravel(), (q - q0) / prior_sigma]
+
         span = np.array([w.fx, w.fy, 0.0, 0.0, 0.0]) * self.max_focal_rel
         span[2:] = [self.max_center_px, self.max_center_px, self.max_k1]
         start = q0 if self.model is None else _vector(self.model)
@@ -132,8 +145,8 @@ class IntrinsicsEstimator:
                     "cy": self.model.cy,
                     "k1": self.model.distortion[0],
                     "pairs": len(self._pairs),
-                    "median_px_written": _median_px(residual(q0)),
-                    "median_px_fitted": _median_px(fit.fun),
+                    "median_px_written": _median_px(residual(q0)[:-5]),
+                    "median_px_fitted": _median_px(fit.fun[:-5]),
                 },
             )
         )

@@ -35,11 +35,14 @@ def _rays(xy: np.ndarray) -> np.ndarray:
     return r / np.linalg.norm(r, axis=1, keepdims=True)
 
 
-def frame_rotation(xy_a: np.ndarray, xy_b: np.ndarray, min_points: int = 20) -> np.ndarray | None:
+def frame_rotation(
+    xy_a: np.ndarray, xy_b: np.ndarray, min_points: int = 20
+) -> tuple[np.ndarray, float] | None:
     """Rotation vector (3,) rad of camera a → camera b (``R_a_b``, right-handed, in frame a)
-    from matched normalized bearings ``xy_a``, ``xy_b`` (k, 2); None with fewer than
-    ``min_points`` matches. Kabsch on unit rays, then once more on the 80 % that fit best
-    (a KLT slip or a close, parallax-heavy point)."""
+    from matched normalized bearings ``xy_a``, ``xy_b`` (k, 2), and the median angle [rad]
+    between the rays of b and the rotated rays of a (how far the motion is from a pure
+    rotation: translation parallax); None with fewer than ``min_points`` matches. Kabsch on
+    unit rays, then once more on the 80 % that fit best (KLT slips, close points)."""
     if len(xy_a) < min_points:
         return None
     a, b = _rays(xy_a), _rays(xy_b)
@@ -51,7 +54,7 @@ def frame_rotation(xy_a: np.ndarray, xy_b: np.ndarray, min_points: int = 20) -> 
         R_b_a = u @ np.diag([1.0, 1.0, d]) @ vt
         res = np.linalg.norm(b - a @ R_b_a.T, axis=1)
         keep = res <= np.percentile(res, 80)
-    return Rotation.from_matrix(R_b_a.T).as_rotvec()
+    return Rotation.from_matrix(R_b_a.T).as_rotvec(), float(np.median(res))
 
 
 @dataclass
@@ -59,14 +62,18 @@ class TimeOffsetEstimator:
     """Online ``td`` (s, ``t_imu = t_cam + td``) from consecutive frames and the gyro.
 
     imu: the source's samples (gyro in ``src``, rad/s). R_src_cam: (3, 3).
-    max_offset_s: the search range ±. min_rotation_rad: total rotation (sum over frame pairs
-    of |θ|, only pairs turning faster than ``min_rate_rad_s``) before the first estimate, and
-    again before each re-estimate. max_pairs: frame pairs kept (oldest dropped).
+    max_offset_s: the search range ±. max_parallax_rad: frame pairs whose rays a pure rotation
+    explains worse than this (median) are not used (1.5e-3 rad: 1 px at f = 640 px; a ground
+    robot turning at a corner while driving on is mostly parallax). min_rotation_rad: total
+    rotation (sum over frame pairs of |θ|, only pairs turning faster than ``min_rate_rad_s``)
+    before the first estimate, and again before each re-estimate. max_pairs: frame pairs kept
+    (oldest dropped).
     """
 
     imu: ImuSamples
     R_src_cam: np.ndarray
     max_offset_s: float = 0.05
+    max_parallax_rad: float = 1.5e-3
     min_rate_rad_s: float = 0.3
     min_rotation_rad: float = 1.0
     max_pairs: int = 2000
@@ -95,9 +102,10 @@ class TimeOffsetEstimator:
         if last is None:
             return False
         _, ia, ib = np.intersect1d(last[1], track_ids, return_indices=True)
-        rv = frame_rotation(last[2][ia], np.asarray(xy)[ib])
-        if rv is None:
+        fit = frame_rotation(last[2][ia], np.asarray(xy)[ib])
+        if fit is None or fit[1] > self.max_parallax_rad:
             return False
+        rv = fit[0]
         dt = (t_ns - last[0]) * 1e-9
         if dt <= 0 or np.linalg.norm(rv) / dt < self.min_rate_rad_s:
             return False
