@@ -93,7 +93,8 @@ def main() -> None:
     print(f"sets: {args.set}")
     print(
         "| variant | source | keyframes | with visual factors | landmarks | rejected | reinit | resets "
-        "| path [m] | ATE [m] | ATE [% path] | rot [deg] | time offset [ms] | fx fy cx cy k1 (fits) | wall [s] |"
+        "| path [m] | ATE [m] | ATE [% path] | rot [deg] | time offset [ms] | fx fy cx cy k1 (fits) "
+        "| wall [s] |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.only.split(","):
@@ -118,7 +119,8 @@ def main() -> None:
         intr = "–"
         if s.get("intrinsics"):
             f = s["intrinsics"][-1]
-            intr = f"{f['fx']:.1f} {f['fy']:.1f} {f['cx']:.1f} {f['cy']:.1f} {f['k1']:.4f} ({len(s['intrinsics'])})"
+            fits = len(s["intrinsics"])
+            intr = f"{f['fx']:.1f} {f['fy']:.1f} {f['cx']:.1f} {f['cy']:.1f} {f['k1']:.4f} ({fits})"
         print(
             f"| {name} | {args.source} | {v.keyframes} | {100 * v.visual_fraction:.0f}% | {s['landmarks']} | "
             f"{s['rejected_triangulations']} | {v.reinitializations} | {v.smoother_resets} | "
