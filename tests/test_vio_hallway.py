@@ -47,3 +47,9 @@ def test_moving_start_is_detected_from_the_images():
     assert result.init["method"] == "visual-inertial"  # the alignment, not the loose fallback
     assert np.linalg.norm(result.init["gyro_bias"]) > 0.01  # estimated while moving (true |b| ≈ 0.023 rad/s)
     assert len(result.trajectory) > 5
+    # Keyframes a frame apart on a quiet virtual IMU: Cholesky once declared the first window
+    # indeterminate and, before QR took over after a reset, every window after it (46 resets
+    # and 46 re-initializations counted for the same failures in 3 s).
+    assert result.vision.smoother_resets <= 1
+    assert result.vision.reinitializations == 0
+    assert result.vision.visual_fraction >= 0.9

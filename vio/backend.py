@@ -320,7 +320,7 @@ class VioBackend:
     def _anchor(self, i: int, state: KeyframeState, vel_sigma: float, prior: InitialPrior | None) -> None:
         """A new smoother whose only factors are priors on X(i), V(i), B(i) at ``state``
         (velocity σ ``vel_sigma`` m/s, or the measured ``prior``)."""
-        p = self.params
+        params = self.params
         self.smoother = self._new_smoother()
         self.tracks.clear()
         self._live.clear()
@@ -328,22 +328,22 @@ class VioBackend:
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         pose = pose3(state.R_world_src, state.p_world_src)
-        bias_sigma = np.r_[[p.prior_accel_bias_sigma] * 3, [p.prior_gyro_bias_sigma] * 3]
+        bias_sigma = np.r_[[params.prior_accel_bias_sigma] * 3, [params.prior_gyro_bias_sigma] * 3]
         if prior is None:
             pose_noise = gtsam.noiseModel.Diagonal.Sigmas(
-                np.r_[[p.prior_rot_sigma] * 3, [p.prior_pos_sigma] * 3]
+                np.r_[[params.prior_rot_sigma] * 3, [params.prior_pos_sigma] * 3]
             )
             vel_noise = gtsam.noiseModel.Isotropic.Sigma(3, vel_sigma)
         else:
             up = state.R_world_src.T @ np.array([0.0, 0.0, 1.0])
             level = np.eye(3) - np.outer(up, up)
             cov = np.zeros((6, 6))
-            tilt = level @ _floored(level @ prior.rotation_cov @ level, p.prior_rot_sigma) @ level
-            cov[:3, :3] = tilt + p.prior_rot_sigma**2 * np.outer(up, up)
-            cov[3:, 3:] = p.prior_pos_sigma**2 * np.eye(3)
+            tilt = level @ _floored(level @ prior.rotation_cov @ level, params.prior_rot_sigma) @ level
+            cov[:3, :3] = tilt + params.prior_rot_sigma**2 * np.outer(up, up)
+            cov[3:, 3:] = params.prior_pos_sigma**2 * np.eye(3)
             pose_noise = gtsam.noiseModel.Gaussian.Covariance(cov)
             vel_noise = gtsam.noiseModel.Gaussian.Covariance(
-                _floored(prior.velocity_cov, p.prior_vel_sigma_static)
+                _floored(prior.velocity_cov, params.prior_vel_sigma_static)
             )
             bias_sigma = np.maximum(prior.bias_sigma, bias_sigma)
         graph.add(gtsam.PriorFactorPose3(X(i), pose, pose_noise))
@@ -475,16 +475,16 @@ class VioBackend:
         return gtsam.PinholeCameraCal3_S2(pose_world_src.compose(self.src_P_cam), self.K)
 
     def _gate(self, k: int, base: float) -> float:
-        p = self.params
-        return gate_px(base, self._kf_since_visual[k], p.gate_growth_s, p.max_gate_px)
+        params = self.params
+        return gate_px(base, self._kf_since_visual[k], params.gate_growth_s, params.max_gate_px)
 
     def _relocalize(
         self, i: int, predicted: gtsam.Pose3, track_ids: np.ndarray, uv: np.ndarray
     ) -> gtsam.Pose3:
         """``predicted`` (``T_world_src``), or the pose PnP finds from the live landmarks the
         keyframe sees when the prediction reprojects them worse than ``max_reproj_px`` (median)."""
-        p = self.params
-        if not p.relocalize:
+        params = self.params
+        if not params.relocalize:
             return predicted
         rows, points = [], []
         for k, tid in enumerate(track_ids.tolist()):
@@ -492,14 +492,14 @@ class VioBackend:
             if track is not None and track.landmark is not None and self.estimate.exists(L(track.landmark)):
                 rows.append(k)
                 points.append(self.estimate.atPoint3(L(track.landmark)))
-        if len(rows) < p.pnp_min_inliers:
+        if len(rows) < params.pnp_min_inliers:
             return predicted
         points, z = np.array(points), uv[rows]
         K = self.K.K()
         predicted_err = reprojection_px(predicted.compose(self.src_P_cam), K, points, z)
-        if np.median(predicted_err) <= p.max_reproj_px:
+        if np.median(predicted_err) <= params.max_reproj_px:
             return predicted
-        found = pnp(points, z, K, p.max_reproj_px, max(p.pnp_min_inliers, len(rows) // 2))
+        found = pnp(points, z, K, params.max_reproj_px, max(params.pnp_min_inliers, len(rows) // 2))
         if found is None or found.median_px >= np.median(predicted_err):
             return predicted
         self.stats["pnp_relocalizations"] += 1
@@ -518,10 +518,10 @@ class VioBackend:
 
     def _add_visual(self, i, pose_i, track_ids, uv, graph, values, stamps, stamp) -> int:
         """Projection factors for keyframe ``i``; returns how many were added."""
-        p = self.params
+        params = self.params
         added = 0
         camera_i = self._camera(pose_i)
-        gate_i = 3.0 * self._gate(i, p.max_reproj_px)
+        gate_i = 3.0 * self._gate(i, params.max_reproj_px)
         seen = set(track_ids.tolist())
         for tid, z in zip(track_ids.tolist(), uv, strict=True):
             track = self.tracks.setdefault(tid, Track())
@@ -540,15 +540,16 @@ class VioBackend:
             obs = [(k, zk, self._pose(k, i, pose_i)) for k, zk in track.observations]
             obs = [o for o in obs if o[2] is not None]
             track.observations = [(k, zk) for k, zk, _ in obs]
-            if len(obs) < p.min_track_obs or self._ray_angle_deg(obs[0], obs[-1]) < p.min_parallax_deg:
+            too_few = len(obs) < params.min_track_obs
+            if too_few or self._ray_angle_deg(obs[0], obs[-1]) < params.min_parallax_deg:
                 continue
             tri = triangulate(
                 [pose.compose(self.src_P_cam) for _, _, pose in obs],
                 self.K,
                 [zk for _, zk, _ in obs],
-                np.array([self._gate(k, p.max_reproj_px) for k, _, _ in obs]),
-                p.min_depth_m,
-                p.max_depth_m,
+                np.array([self._gate(k, params.max_reproj_px) for k, _, _ in obs]),
+                params.min_depth_m,
+                params.max_depth_m,
             )
             if tri is None:
                 self.stats["rejected_triangulations"] += 1
@@ -608,14 +609,14 @@ class VioBackend:
 
     def _is_still(self, gyro, accel, gyro_bias, track_ids, uv) -> bool:
         """IMU quiet (mean rate ≈ bias, mean specific force unchanged) and the image static."""
-        p = self.params
+        params = self.params
         # Starting to move tilts the mean specific force: compare with the previous interval's.
         f_mean = accel.mean(axis=0)
         f_prev, self._last_f_mean = self._last_f_mean, f_mean
         sigma_mean = self.noise.accel_white * np.sqrt(self.imu_rate_hz / len(accel))
-        if f_prev is None or np.linalg.norm(f_mean - f_prev) > 4.0 * sigma_mean + p.zupt_accel_std:
+        if f_prev is None or np.linalg.norm(f_mean - f_prev) > 4.0 * sigma_mean + params.zupt_accel_std:
             return False
-        if np.linalg.norm(gyro.mean(axis=0) - gyro_bias) > p.zupt_gyro_rad_s:
+        if np.linalg.norm(gyro.mean(axis=0) - gyro_bias) > params.zupt_gyro_rad_s:
             return False
         common = [k for k, tid in enumerate(track_ids.tolist()) if tid in self._last_uv]
         # Constant-velocity motion also has a quiet IMU: require visual evidence.
@@ -623,7 +624,7 @@ class VioBackend:
             return False
         flow = np.linalg.norm(uv[common] - np.array([self._last_uv[t] for t in track_ids[common]]), axis=1)
         # Not the median: moving forward, the many distant features barely move.
-        return bool(np.percentile(flow, 80) < p.zupt_flow_px)
+        return bool(np.percentile(flow, 80) < params.zupt_flow_px)
 
     def _update(
         self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict[int, float]
