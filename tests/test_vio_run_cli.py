@@ -129,5 +129,5 @@ def test_run_warnings_are_one_line_and_kept_whole_in_run_json(magpie_dir, tmp_pa
     assert err and len(err) == len(kept)
     assert any("is not observable" in text for text in kept)
     assert all(len(line) <= 100 for line in err)
-    cut = [line for line, text in zip(err, kept) if len(f"warning: {text}") > 100]
+    cut = [line for line, text in zip(err, kept, strict=True) if len(f"warning: {text}") > 100]
     assert cut and all(line.endswith("(see run.json)") for line in cut)
