@@ -1,6 +1,6 @@
 """FDIR Monte Carlo: detection, isolation, delay and false alarms per fault kind, two geometries.
 
-    python bench/fdir.py [--runs 200] [--hours 10] [--persistence 15/20] [--seed 0]
+    python bench/fdir.py [--runs 200] [--hours 10] [--persistence 15/20] [--seed 0] [--also-1of1]
 
 Each run: 25 s at 105 Hz of a rigid body rotating and accelerating smoothly (random sinusoids),
 measured by every IMU of the array through the fusion's own model (ω_m = N ω,
@@ -8,7 +8,8 @@ a_m = N a + Y α + S(ω)) with white noise (MagPIE: each rig IMU's own Allan fit
 preset) and a random constant bias per IMU and axis (the baseline must absorb it). One fault per
 run on a random IMU and axis, starting at a random time in [12, 18] s, injected with
 ``vimu.fusion.faults``. Bias steps are 5× that channel's per-sample parity σ. FDIR whitens with the
-true σ. Then a fault-free record of ``--hours`` per geometry gives the false-alarm rate per sensor.
+true σ. Then a fault-free record of ``--hours`` per geometry and target (the target and 10× it) gives
+the false-alarm rate per sensor (latched episodes per hour), printed as one table at the end.
 """
 
 from __future__ import annotations
@@ -152,7 +153,9 @@ def far_hours(array, sg, sa, hours: float, config, rng) -> dict:
         st = measurements(array, sg, sa, hi - lo + L + Bn, rng)  # its own motion, history included
         for sensor, sig in (("gyro", sg), ("accel", sa)):
             model = fdir.parity_model(array, sensor, sig)
-            th = fdir.Thresholds.make(config.far_per_hour, RATE, L, model.dof, config.tests)
+            th = fdir.Thresholds.make(
+                config.far_per_hour, RATE, L, model.dof, config.tests, config.persistence
+            )
             p, ok = fdir._parity(model, array, everyone, st, 0, st.t_ns.shape[0], everyone)
             s = fdir.statistic(model, th, p, ok, Bn, Bmin, adaptive=config.adaptive)
             r = s.ratio()[L + Bn :]
@@ -171,6 +174,7 @@ def main() -> None:
     ap.add_argument("--persistence", default=None, help="K/N (default: the library default)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--kinds", default=",".join(KINDS))
+    ap.add_argument("--also-1of1", action="store_true", help="false alarms without persistence too")
     args = ap.parse_args()
     base = fdir.FdirConfig(far_per_hour=args.far)
     if args.persistence:
@@ -178,6 +182,7 @@ def main() -> None:
         base = fdir.FdirConfig(far_per_hour=args.far, persistence=(k, m))
     print(f"config: {base}")
     rng = np.random.default_rng(args.seed)
+    far_rows: list[str] = []
     for geo in ("magpie", "cube6"):
         array, sg, sa = geometry(geo)
         print(f"\n## {geo}: {len(array)} IMUs, {args.runs} runs per kind, {DURATION:g} s at {RATE:g} Hz")
@@ -185,7 +190,7 @@ def main() -> None:
         print(head + " | false alarms |")
         print("| --- | --- | --- | --- | --- | --- | --- | --- |")
         t_start = time.perf_counter()
-        for kind in args.kinds.split(","):
+        for kind in filter(None, args.kinds.split(",")):
             rows = [
                 one_run(array, sg, sa, kind, rng, base)
                 for _ in tqdm(range(args.runs), desc=kind, leave=False)
@@ -204,13 +209,31 @@ def main() -> None:
             )
         print(f"({time.perf_counter() - t_start:.0f} s)")
         if args.hours > 0:
-            for far in (args.far, 10 * args.far):
-                cfg = fdir.FdirConfig(far_per_hour=far, persistence=base.persistence)
-                rates = far_hours(array, sg, sa, args.hours, cfg, rng)
-                print(
-                    f"fault-free {args.hours:g} h, target {far:g}/h per sensor: "
-                    + ", ".join(f"{s} {v:.2f}/h ({v / far:.2f}× target)" for s, v in rates.items())
-                )
+            far_rows.extend(false_alarm_rows(geo, array, sg, sa, args, base, rng))
+    if far_rows:
+        print(
+            f"\n## False alarms, fault-free, {args.hours:g} h per row (latched episodes per hour per sensor)"
+        )
+        print("| geometry | persistence | target /h | gyro /h | gyro / target | accel /h | accel / target |")
+        print("| --- | --- | --- | --- | --- | --- | --- |")
+        for row in far_rows:
+            print(row)
+
+
+def false_alarm_rows(geo, array, sg, sa, args, base, rng) -> list[str]:
+    rows = []
+    for persistence in dict.fromkeys([base.persistence, *([(1, 1)] if args.also_1of1 else [])]):
+        for far in (args.far, 10 * args.far):
+            cfg = fdir.FdirConfig(far_per_hour=far, persistence=persistence)
+            t_start = time.perf_counter()
+            rates = far_hours(array, sg, sa, args.hours, cfg, rng)
+            g, a = rates["gyro"], rates["accel"]
+            rows.append(
+                f"| {geo} | {persistence[0]} of {persistence[1]} | {far:g} | {g:.2f} | {g / far:.2f} | "
+                f"{a:.2f} | {a / far:.2f} |"
+            )
+            print(rows[-1], f"({time.perf_counter() - t_start:.0f} s)")
+    return rows
 
 
 if __name__ == "__main__":

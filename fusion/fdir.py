@@ -205,6 +205,86 @@ def threshold_for_far(far_per_hour: float, rate_hz: float, window: int, dof: int
     return float(optimize.brentq(g, lo, hi, xtol=1e-6 * D))
 
 
+# Latch rates are measured on this many epochs of simulated white parity (one curve per test,
+# window, dof and persistence, cached); below ~50 latches the tail is extrapolated (quadratic in log).
+LATCH_SIM_EPOCHS = 1 << 20
+_SIM_CHUNK = 1 << 17
+
+
+def _window_stat(test: str, p: np.ndarray, window: int) -> np.ndarray:
+    """(m − window,) the healthy statistic of parity p (d, m): ``bias`` |Σp|²/L, ``chi2`` Σ|p|²."""
+    if test == "bias":
+        S = np.cumsum(p, axis=1, dtype=np.float64)
+        z = S[:, window:] - S[:, :-window]
+        return np.einsum("ij,ij->j", z, z) / window
+    q = np.cumsum(np.einsum("ij,ij->j", p, p), dtype=np.float64)
+    return q[window:] - q[:-window]
+
+
+@functools.lru_cache(maxsize=64)
+def latch_rate_curve(test: str, window: int, dof: int, k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(h (g,), latch onsets per epoch (g,)) of a k-of-n persistence on white parity.
+
+    A latch at level h starts at epoch j when k of the n statistics ending at j exceed h and not
+    k of those ending at j − 1: with U_j the k-th largest of the last n statistics, when
+    U_{j−1} ≤ h < U_j. Counted for every h at once from the (U_{j−1}, U_j) pairs, over
+    ``LATCH_SIM_EPOCHS`` of N(0, I) parity (a fixed seed: the same thresholds every run). The
+    statistics of overlapping windows are strongly correlated, and the persistence needs the parity
+    raised over k + window epochs: no closed form counts this, the simulation does.
+    """
+    rng = np.random.default_rng([window, dof, k, n, 0 if test == "bias" else 1])
+    D = dof if test == "bias" else window * dof
+    h0 = float(D)  # the healthy statistic's mean: the curve starts there
+    lows, highs = [], []
+    for _ in range(LATCH_SIM_EPOCHS // _SIM_CHUNK):
+        p = rng.standard_normal((dof, _SIM_CHUNK + window + n), dtype=np.float32)
+        T = _window_stat(test, p, window)
+        # U_j below the curve's lowest level h0 matters as "below": partition only the windows
+        # holding k statistics above h0.
+        U = np.full(T.size - n + 1, h0 - 1.0)
+        cand = np.flatnonzero(_windowed((T > h0).astype(np.int64), n)[n - 1 :] >= k)
+        if cand.size:
+            rows = np.lib.stride_tricks.sliding_window_view(T, n)[cand]
+            U[cand] = np.partition(rows, n - k, axis=1)[:, n - k]
+        lo, hi = U[:-1][-_SIM_CHUNK:], U[1:][-_SIM_CHUNK:]
+        up = hi > lo
+        lows.append(lo[up])
+        highs.append(hi[up])
+    lo, hi = np.sort(np.concatenate(lows)), np.sort(np.concatenate(highs))
+    h = np.linspace(h0, 2 * float(special.gammainccinv(D / 2, 1e-9)), 2001)
+    onsets = np.searchsorted(lo, h, side="right") - np.searchsorted(hi, h, side="right")
+    return h, np.minimum.accumulate(onsets) / float(LATCH_SIM_EPOCHS)
+
+
+def persistent_threshold(
+    far_per_hour: float, rate_hz: float, window: int, dof: int, persistence: tuple[int, int], test: str
+) -> float:
+    """The level at which k-of-n latches on healthy parity start ``far_per_hour`` times an hour.
+
+    From :func:`latch_rate_curve`: interpolated where the simulation holds ≥ 50 latches, else
+    log(rate) is fitted by a quadratic in h over the curve's tail (5–3000 latches) and solved.
+    """
+    k, n = persistence
+    if test == "chi2" and (k, n) == (1, 1):
+        return threshold_for_far(far_per_hour, rate_hz, window, dof)  # exact upcrossings
+    h, rate = latch_rate_curve(test, window, dof, k, n)
+    q = far_per_hour / (3600.0 * rate_hz)
+    if rate[0] <= q:
+        return float(h[0])
+    counts = rate * LATCH_SIM_EPOCHS
+    j = int(np.flatnonzero(rate > q)[-1])  # last level still above the target
+    if counts[min(j + 1, len(h) - 1)] >= 50:
+        return float(np.interp(np.log(q), np.log(rate[j : j + 2])[::-1], h[j : j + 2][::-1]))
+    sel = (counts >= 5) & (counts <= 3000)
+    x, y, w = h[sel], np.log(rate[sel]), np.sqrt(counts[sel])
+    c = np.polyfit(x, y, 2, w=w)
+    if c[0] > 0:  # a tail that would turn up again: keep its slope only
+        c = np.r_[0.0, np.polyfit(x, y, 1, w=w)]
+    grid = np.linspace(x[0], x[-1] + 10 * (x[-1] - x[0]) + 10, 20001)
+    below = np.flatnonzero(np.polyval(c, grid) <= np.log(q))
+    return float(grid[below[0]] if below.size else grid[-1])
+
+
 @dataclass(frozen=True)
 class Thresholds:
     """Threshold per number of valid epochs in the window (same tail probability as a full one)."""
@@ -218,12 +298,20 @@ class Thresholds:
 
     @classmethod
     def make(
-        cls, far_per_hour: float, rate_hz: float, window: int, dof: int, tests: str = "both"
+        cls,
+        far_per_hour: float,
+        rate_hz: float,
+        window: int,
+        dof: int,
+        tests: str = "both",
+        persistence: tuple[int, int] = (1, 1),
     ) -> Thresholds:
-        """Thresholds for ``tests`` (``chi2``, ``bias`` or ``both``; both share the rate half and half)."""
+        """Thresholds for ``tests`` (``chi2``, ``bias`` or ``both``; both share the rate half and half)
+        whose k-of-n ``persistence`` latches start ``far_per_hour`` times an hour on healthy parity."""
         far = far_per_hour / 2 if tests == "both" else far_per_hour
-        h = threshold_for_far(far, rate_hz, window, dof) if tests != "bias" else np.inf
-        hb = bias_threshold(far, rate_hz, window, dof) if tests != "chi2" else np.inf
+        kn = tuple(persistence)
+        h = persistent_threshold(far, rate_hz, window, dof, kn, "chi2") if tests != "bias" else np.inf
+        hb = persistent_threshold(far, rate_hz, window, dof, kn, "bias") if tests != "chi2" else np.inf
         return cls(window, dof, h, float(special.gammaincc(window * dof / 2, h / 2)), hb)
 
     def at(self, count: np.ndarray) -> np.ndarray:
@@ -240,22 +328,6 @@ class Thresholds:
                 )
             out[count == c] = self._cache[c]
         return out
-
-
-@functools.lru_cache(maxsize=256)
-def _thresholds(far_per_hour: float, rate_hz: float, window: int, dof: int, tests: str) -> tuple:
-    far = far_per_hour / 2 if tests == "both" else far_per_hour
-    h = threshold_for_far(far, rate_hz, window, dof) if tests != "bias" else np.inf
-    hb = bias_threshold(far, rate_hz, window, dof) if tests != "chi2" else np.inf
-    return window, dof, h, float(special.gammaincc(window * dof / 2, h / 2)), hb
-
-
-def bias_threshold(far_per_hour: float, rate_hz: float, window: int, dof: int) -> float:
-    """χ²(dof) threshold of the window-mean test: one independent look per window length, each
-    with false-alarm probability far·window/(3600·rate) (the windows overlap, so this is the
-    rate of separate alarm episodes; measured in bench/fdir.py)."""
-    tail = far_per_hour * window / (3600.0 * rate_hz)
-    return float(2 * special.gammainccinv(dof / 2, min(tail, 0.5)))
 
 
 def minimum_detectable_bias(
@@ -617,7 +689,12 @@ class _Monitor:
                     self._models[key] = None
                 else:
                     th = Thresholds.make(
-                        self.config.far_per_hour, self.rate, self.window, model.dof, self.config.tests
+                        self.config.far_per_hour,
+                        self.rate,
+                        self.window,
+                        model.dof,
+                        self.config.tests,
+                        self.config.persistence,
                     )
                     self._models[key] = (model, th)
         return self._models[key]
@@ -1068,7 +1145,7 @@ def detectability(
         except VimuError as err:
             out[sensor] = {"dof": 0, "note": err.message}
             continue
-        th = Thresholds.make(config.far_per_hour, rate_hz, L, model.dof, config.tests)
+        th = Thresholds.make(config.far_per_hour, rate_hz, L, model.dof, config.tests, config.persistence)
         test = "chi2" if config.tests == "chi2" else "bias"
         out[sensor] = {
             "dof": model.dof,

@@ -75,6 +75,23 @@ def test_upcrossing_threshold_matches_simulated_moving_sums():
     assert rate == pytest.approx(2e-3, rel=0.08)
 
 
+def test_persistent_threshold_sets_the_latch_rate():
+    """k-of-n latches of the window-mean test on independent white parity start at the target rate."""
+    rng = np.random.default_rng(3)
+    L, d, k, n, per_epoch = 5, 3, 3, 5, 5e-4
+    h = fdir.persistent_threshold(3600 * 105 * per_epoch, 105, L, d, (k, n), "bias")
+    p = rng.standard_normal((400_000, d))
+    S = np.cumsum(p, axis=0)
+    Tb = np.sum((S[L:] - S[:-L]) ** 2, axis=1) / L
+    latched = fdir._windowed((Tb > h).astype(np.int64), n)[n:] >= k
+    rate = np.mean(latched[1:] & ~latched[:-1])
+    assert rate == pytest.approx(per_epoch, rel=0.15)
+    # Without persistence the overlapping windows cross far more often than once per window.
+    h1 = fdir.persistent_threshold(3600 * 105 * per_epoch, 105, L, d, (1, 1), "bias")
+    assert np.mean((Tb[1:] > h1) & (Tb[:-1] <= h1)) == pytest.approx(per_epoch, rel=0.15)
+    assert h1 > h
+
+
 def test_bias_step_detected_isolated_and_refused_without_it():
     array = _magpie()
     rng = np.random.default_rng(2)
