@@ -1,6 +1,6 @@
 """FDIR Monte Carlo: detection, isolation, delay and false alarms per fault kind, two geometries.
 
-    python bench/fdir.py [--runs 200] [--hours 10] [--persistence 15/20] [--seed 0] [--also-1of1]
+    python bench/fdir.py [--runs 200] [--hours 10] [--persistence 15/20] [--seed 0] [--also-10x] [--also-1of1]
 
 Each run: 25 s at 105 Hz of a rigid body rotating and accelerating smoothly (random sinusoids),
 measured by every IMU of the array through the fusion's own model (ω_m = N ω,
@@ -8,7 +8,7 @@ a_m = N a + Y α + S(ω)) with white noise (MagPIE: each rig IMU's own Allan fit
 preset) and a random constant bias per IMU and axis (the baseline must absorb it). One fault per
 run on a random IMU and axis, starting at a random time in [12, 18] s, injected with
 ``vimu.fusion.faults``. Bias steps are 5× that channel's per-sample parity σ. FDIR whitens with the
-true σ. Then a fault-free record of ``--hours`` per geometry and target (the target and 10× it) gives
+true σ. Then a fault-free record of ``--hours`` per geometry (and with --also-10x at 10× the target) gives
 the false-alarm rate per sensor (latched episodes per hour), printed as one table at the end.
 """
 
@@ -174,6 +174,7 @@ def main() -> None:
     ap.add_argument("--persistence", default=None, help="K/N (default: the library default)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--kinds", default=",".join(KINDS))
+    ap.add_argument("--also-10x", action="store_true", help="false alarms at 10× the target too")
     ap.add_argument("--also-1of1", action="store_true", help="false alarms without persistence too")
     args = ap.parse_args()
     base = fdir.FdirConfig(far_per_hour=args.far)
@@ -223,7 +224,7 @@ def main() -> None:
 def false_alarm_rows(geo, array, sg, sa, args, base, rng) -> list[str]:
     rows = []
     for persistence in dict.fromkeys([base.persistence, *([(1, 1)] if args.also_1of1 else [])]):
-        for far in (args.far, 10 * args.far):
+        for far in (args.far, *([10 * args.far] if args.also_10x else [])):
             cfg = fdir.FdirConfig(far_per_hour=far, persistence=persistence)
             t_start = time.perf_counter()
             rates = far_hours(array, sg, sa, args.hours, cfg, rng)

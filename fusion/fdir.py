@@ -31,6 +31,7 @@ Vectorized over epochs (cumulative sums) and chunked: a loop runs per event, nev
 from __future__ import annotations
 
 import functools
+import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
@@ -530,23 +531,33 @@ def statistic(
     h[bcnt < min_baseline_n] = np.nan
     z = S1 - cnt[:, None] * b
     # Window-mean test: Var z = cnt (1 + cnt / bcnt) per dof for white parity.
-    Tb = np.sum(z * z, axis=1) / (np.maximum(cnt, 1) * (1.0 + cnt / np.maximum(bcnt, 1)) * scale / dispersion)
+    Tb = np.sum(z * z, axis=1) / (np.maximum(cnt, 1) * (1.0 + cnt / np.maximum(bcnt, 1)))
+    if frozen is None and adaptive:
+        # Vibration-aware: the window mean's own variance over the baseline, per dof (1 for white
+        # parity; coloured, motion-correlated parity averages out less than σ²/L).
+        live = (cnt > 0) & (bcnt >= min_baseline_n)
+        Q, C = np.cumsum(np.where(live, Tb, 0.0)), np.cumsum(live.astype(float))
+        mean = (pick(Q, e) - pick(Q, s)) / np.maximum(pick(C, e) - pick(C, s), 1.0)
+        Tb /= np.maximum(mean / parity.shape[1], 1.0)
+    else:
+        Tb /= scale / dispersion
     Tb /= bias_dispersion
     hb = np.where(np.isfinite(h) | (bcnt >= min_baseline_n) & (cnt > 0), thresholds.bias, np.nan)
     return Statistic(T, h, z, cnt, b, scale, Tb, hb)
 
 
-def bias_dispersion_factor(Tb: np.ndarray, dof: int) -> float:
-    """The window-mean statistic's 90th percentile over χ²(dof)'s (≥ 1): its robust scale.
+def bias_dispersion_factor(Tb: np.ndarray, dof: int, quantile: float = 0.5) -> float:
+    """The window-mean statistic's ``quantile`` over χ²(dof)'s (≥ 1): its robust scale on this record.
 
-    1 for white parity; larger where the parity holds motion-correlated structure. The 90th
-    percentile, not the median: that structure is intermittent (turns, bumps), and a fault
-    disturbs fewer than a tenth of the epochs of any record long enough to judge.
+    1 for white parity; larger where the parity holds vibration and motion-correlated structure
+    (the window mean of coloured parity varies more than σ²/L). The median: a fault disturbs far
+    fewer than half the epochs of a record (the baseline absorbs a step within ``baseline_s``).
     """
     Tb = Tb[np.isfinite(Tb)]
     if Tb.size < 100:
         return 1.0
-    return float(max(1.0, np.quantile(Tb, 0.9) / (2 * special.gammaincinv(dof / 2, 0.9))))
+    ref = 2 * special.gammaincinv(dof / 2, quantile)
+    return float(max(1.0, np.quantile(Tb, quantile) / ref))
 
 
 def dispersion_factor(T: np.ndarray, dof: int) -> float:
@@ -926,6 +937,53 @@ def refuse(array: ImuArray, stacks: Stacks, gyro_members: np.ndarray, accel_memb
     return omega, accel
 
 
+def continuous_refuse(
+    array: ImuArray,
+    stacks: Stacks,
+    result: FdirResult,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    gap: int,
+    span: int,
+) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """The output re-fused from each member change on, offset to continue the output before it.
+
+    Every IMU carries its own bias, so the mean over fewer IMUs has a different one: dropping a
+    gyro of the rig moves the fused rate by (mean of the others' biases − mean of all), a step a
+    filter that has estimated the fused bias cannot follow (its bias random walk is slow). The
+    offset is the mean difference between the new member set's fusion and the output in force over
+    the ``span`` epochs that end ``gap`` epochs before the change (window + persistence: before the
+    fault could show), where every member was healthy. gyro, accel: (m, 3) the output before FDIR
+    (virtual frame, rad/s, m/s²). Returns the new output (NaN where the members cannot fuse) and,
+    per change, the (gyro, accel) offsets removed.
+    """
+    m = stacks.valid.shape[0]
+    out_g, out_a = np.array(gyro, dtype=float), np.array(accel, dtype=float)
+    starts = sorted({e.epoch for e in result.events})
+    offsets = []
+    for j, k in enumerate(starts):
+        end = starts[j + 1] if j + 1 < len(starts) else m
+        e = max(0, k - gap)
+        a = max(0, e - span)
+        gm = np.broadcast_to(result.members["gyro"][k], (end - a, stacks.valid.shape[1]))
+        am = np.broadcast_to(result.members["accel"][k], gm.shape)
+        sub = Stacks(
+            stacks.t_ns[a:end],
+            stacks.gyro[a:end],
+            stacks.accel[a:end],
+            stacks.valid[a:end],
+            stacks.var_factor,
+        )
+        w, acc = refuse(array, sub, gm, am)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN history: no offset
+            og = np.nan_to_num(np.nanmean(w[: e - a] - out_g[a:e], axis=0)) if e > a else np.zeros(3)
+            oa = np.nan_to_num(np.nanmean(acc[: e - a] - out_a[a:e], axis=0)) if e > a else np.zeros(3)
+        out_g[k:end], out_a[k:end] = w[k - a :] - og, acc[k - a :] - oa
+        offsets.append((og, oa))
+    return out_g, out_a, offsets
+
+
 @dataclass
 class Segment:
     """One stretch of the record fused from a fixed member set; gains: virtual σ per unit IMU σ (3,);
@@ -938,6 +996,8 @@ class Segment:
     gain_accel: list[float]
     virtual_gyro_sigma: list[float]
     virtual_accel_sigma: list[float]
+    gyro_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # rad/s removed
+    accel_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # m/s² removed
 
 
 def segments(array: ImuArray, result: FdirResult, t_ns: np.ndarray) -> list[Segment]:
@@ -1090,20 +1150,26 @@ def fdir_fusion(
     stacks = aligned_stacks(streams, calibs, s.names, result.samples.t_ns, gaps, biases)
     sg, sa = member_sigmas(s, calibs, noise)
     fd = run_fdir(result.array, stacks, sg, sa, config)
+    segs = segments(result.array, fd, stacks.t_ns)
     if fd.events:
-        k = min(e.epoch for e in fd.events)
-        sub = Stacks(stacks.t_ns[k:], stacks.gyro[k:], stacks.accel[k:], stacks.valid[k:], stacks.var_factor)
-        omega, accel = refuse(result.array, sub, fd.members["gyro"][k:], fd.members["accel"][k:])
-        keep = np.isfinite(omega).all(axis=1) & np.isfinite(accel).all(axis=1)
+        cfg = config or FdirConfig()
+        rate = stacks.rate_hz
+        gap = int(round(cfg.window_s * rate)) + cfg.persistence[1]
+        span = max(1, int(round(cfg.baseline_s * rate)))
         smp = result.samples
+        omega, accel, offsets = continuous_refuse(result.array, stacks, fd, smp.gyro, smp.accel, gap, span)
+        for seg, (og, oa) in zip(segs[1:], offsets, strict=True):
+            seg.gyro_offset, seg.accel_offset = og.tolist(), oa.tolist()
+        k = min(e.epoch for e in fd.events)
+        keep = np.isfinite(omega[k:]).all(axis=1) & np.isfinite(accel[k:]).all(axis=1)
         t = np.concatenate([smp.t_ns[:k], smp.t_ns[k:][keep]])
-        g = np.concatenate([smp.gyro[:k], omega[keep]])
-        a = np.concatenate([smp.accel[:k], accel[keep]])
+        g = np.concatenate([smp.gyro[:k], omega[k:][keep]])
+        a = np.concatenate([smp.accel[:k], accel[k:][keep]])
         result.samples = ImuSamples(t, g, a, frame=smp.frame, name=smp.name)
         if result.alpha is not None:
             result.alpha = np.concatenate([result.alpha[:k], np.full((int(keep.sum()), 3), np.nan)])
         result.n_used = np.concatenate([result.n_used[:k], result.n_used[k:][keep]])
-    return FdirFusion(result, fd, stacks, segments(result.array, fd, stacks.t_ns), noise)
+    return FdirFusion(result, fd, stacks, segs, noise)
 
 
 def glr_scores(
