@@ -2,11 +2,14 @@
 angular speed against Tango with and without FDIR.
 
     python bench/fdir_real.py [--data ../shared/data/magpie] [--imu imu3] [--channel gz] [--at 30]
+                              [--out runs/fdir_real]
 
 For each drive: FDIR at the defaults on the clean recording (events, the statistic's quantiles
 over its threshold), then ``IMU:bias:CHANNEL:0.05@AT`` injected (raw reading, as ``vimu inject``
 does): detection delay, isolated IMU, and Σ|ω| / Σ|ω_Tango| over turning epochs (the measure of
 tests/test_real_fusion.py) for the clean fusion, the faulty fusion and the faulty one after FDIR.
+The clean statistic's distribution (window-mean test over its threshold, both sensors, both drives)
+is plotted to OUT/fdir_real_distribution.png: the fraction of epochs above each level.
 """
 
 from __future__ import annotations
@@ -57,13 +60,38 @@ def quantiles(out) -> str:
     return "; ".join(parts)
 
 
+def plot_distribution(path: Path, curves: dict) -> Path:
+    """Survival curves of T/h per drive and sensor (log-log), the threshold at 1."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, r in curves.items():
+        r = np.sort(r)
+        ax.loglog(r, 1.0 - np.arange(r.size) / r.size, label=label)
+    ax.axvline(1.0, color="k", ls="--", lw=1, label="threshold")
+    ax.set_xlabel("window-mean statistic / threshold (defaults)")
+    ax.set_ylabel("fraction of epochs above")
+    ax.set_title("FDIR statistic on the clean MagPIE drives")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared/data/magpie")
     ap.add_argument("--imu", default="imu3")
     ap.add_argument("--channel", default="gz")
     ap.add_argument("--at", type=float, default=30.0)
+    ap.add_argument("--out", type=Path, default=Path("runs/fdir_real"))
     args = ap.parse_args()
+    curves = {}
     calibs = read_imu_chain(args.data / "kalibr_imu_chain.yaml")
     warnings.simplefilter("ignore")
     for drive in ("talbot_ugv_1", "talbot_ugv_2"):
@@ -76,6 +104,9 @@ def main() -> None:
             f"clean: {len(clean.fdir.events)} events, {len(clean.fdir.rejected)} rejected; "
             + quantiles(clean)
         )
+        for s, tr in clean.fdir.traces.items():
+            r = tr.Tb / tr.hb
+            curves[f"{drive} {s}"] = r[np.isfinite(r)]
         for e in clean.fdir.events:
             print(
                 f"  event {e.sensor} {e.imu} at {(e.t_ns - clean.stacks.t_ns[0]) * 1e-9:.2f} s: "
@@ -102,8 +133,11 @@ def main() -> None:
         for seg in out.segments:
             print(
                 f"  from {(seg.t_ns - out.stacks.t_ns[0]) * 1e-9:.2f} s: gyro {'+'.join(seg.gyro_imus)} "
-                f"gain {np.round(seg.gain_gyro, 3)}, virtual gyro sigma {np.round(seg.virtual_gyro_sigma, 5)}"
+                f"gain {np.round(seg.gain_gyro, 3)}, "
+                f"virtual gyro sigma {np.round(seg.virtual_gyro_sigma, 5)}, "
+                f"bias offset removed {np.round(seg.gyro_offset, 4)} rad/s"
             )
+    print(f"wrote {plot_distribution(args.out / 'fdir_real_distribution.png', curves)}")
 
 
 if __name__ == "__main__":

@@ -65,6 +65,9 @@ class FdirConfig:
     robust: divide T by the record's robust dispersion factor (:func:`dispersion_factor`, ≥ 1).
     require_confirmation: an alarm no single IMU's removal explains (leave-one-out clears for none:
     a shock, a common-mode inconsistency) is reported as rejected, not latched.
+    residual_margin: factor on the fusion's residual σ estimate when :func:`fdir_fusion` whitens with
+    it (recorded data: the per-sample residual σ says nothing of the heavy, motion-correlated tails
+    of the window mean that vibration and five asynchronous clocks leave; docs/fdir.md measures it).
     """
 
     far_per_hour: float = 1.0
@@ -79,6 +82,7 @@ class FdirConfig:
     robust: bool = False
     tests: str = "bias"
     require_confirmation: bool = True
+    residual_margin: float = 4.0
 
     def __post_init__(self) -> None:
         k, n = self.persistence
@@ -89,6 +93,7 @@ class FdirConfig:
             (1 <= k <= n, "persistence", "needs 1 <= k <= n"),
             (self.clear_s is None or self.clear_s > 0, "clear_s", "must be > 0"),
             (self.noise_inflation > 0, "noise_inflation", "must be > 0"),
+            (self.residual_margin > 0, "residual_margin", "must be > 0"),
             (0 < self.pd < 1, "pd", "must be in (0, 1)"),
             (self.tests in ("chi2", "bias", "both"), "tests", "must be chi2, bias or both"),
         )
@@ -1076,11 +1081,13 @@ class FdirFusion:
     stacks: Stacks
     segments: list[Segment]
     noise_source: str
+    margin: float = 1.0  # factor on the whitening σ of the residual estimate (1: calibration)
 
     def summary(self) -> dict:
         r = self.fdir
         return {
             "noise_source": self.noise_source,
+            "residual_margin": self.margin,
             "rate_hz": r.rate_hz,
             "window_epochs": r.window,
             "dof": r.dof,
@@ -1149,6 +1156,9 @@ def fdir_fusion(
     gaps = [fusion_config.max_gap_periods * nominal_period_ns(streams[n].t_ns) for n in s.names]
     stacks = aligned_stacks(streams, calibs, s.names, result.samples.t_ns, gaps, biases)
     sg, sa = member_sigmas(s, calibs, noise)
+    if noise == "residual":
+        margin = (config or FdirConfig()).residual_margin
+        sg, sa = sg * margin, sa * margin
     fd = run_fdir(result.array, stacks, sg, sa, config)
     segs = segments(result.array, fd, stacks.t_ns)
     if fd.events:
@@ -1169,7 +1179,8 @@ def fdir_fusion(
         if result.alpha is not None:
             result.alpha = np.concatenate([result.alpha[:k], np.full((int(keep.sum()), 3), np.nan)])
         result.n_used = np.concatenate([result.n_used[:k], result.n_used[k:][keep]])
-    return FdirFusion(result, fd, stacks, segs, noise)
+    margin = (config or FdirConfig()).residual_margin if noise == "residual" else 1.0
+    return FdirFusion(result, fd, stacks, segs, noise, margin)
 
 
 def glr_scores(
