@@ -1,6 +1,7 @@
 """FDIR Monte Carlo: detection, isolation, delay and false alarms per fault kind, two geometries.
 
-    python bench/fdir.py [--runs 200] [--hours 10] [--persistence 15/20] [--seed 0] [--also-10x] [--also-1of1]
+    python bench/fdir.py [--runs 200] [--hours 10] [--persistence 15/20] [--seed 0] [--test bias]
+                          [--also-10x] [--also-1of1]
 
 Each run: 25 s at 105 Hz of a rigid body rotating and accelerating smoothly (random sinusoids),
 measured by every IMU of the array through the fusion's own model (ω_m = N ω,
@@ -15,6 +16,7 @@ the false-alarm rate per sensor (latched episodes per hour), printed as one tabl
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 import warnings
 
@@ -174,13 +176,16 @@ def main() -> None:
     ap.add_argument("--persistence", default=None, help="K/N (default: the library default)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--kinds", default=",".join(KINDS))
+    ap.add_argument("--test", default=None, help="chi2, bias or both (default: the library default)")
     ap.add_argument("--also-10x", action="store_true", help="false alarms at 10× the target too")
     ap.add_argument("--also-1of1", action="store_true", help="false alarms without persistence too")
     args = ap.parse_args()
     base = fdir.FdirConfig(far_per_hour=args.far)
     if args.persistence:
         k, m = (int(v) for v in args.persistence.split("/"))
-        base = fdir.FdirConfig(far_per_hour=args.far, persistence=(k, m))
+        base = dataclasses.replace(base, persistence=(k, m))
+    if args.test:
+        base = dataclasses.replace(base, tests=args.test)
     print(f"config: {base}")
     rng = np.random.default_rng(args.seed)
     far_rows: list[str] = []
@@ -225,7 +230,7 @@ def false_alarm_rows(geo, array, sg, sa, args, base, rng) -> list[str]:
     rows = []
     for persistence in dict.fromkeys([base.persistence, *([(1, 1)] if args.also_1of1 else [])]):
         for far in (args.far, *([10 * args.far] if args.also_10x else [])):
-            cfg = fdir.FdirConfig(far_per_hour=far, persistence=persistence)
+            cfg = dataclasses.replace(base, far_per_hour=far, persistence=persistence)
             t_start = time.perf_counter()
             rates = far_hours(array, sg, sa, args.hours, cfg, rng)
             g, a = rates["gyro"], rates["accel"]

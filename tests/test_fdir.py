@@ -119,6 +119,29 @@ def test_bias_step_detected_isolated_and_refused_without_it():
     np.testing.assert_allclose((omega[after] - w[after]).mean(axis=0), 0.0, atol=2e-5)
 
 
+def test_refusion_keeps_the_output_bias_continuous_across_an_exclusion():
+    # Every IMU has its own gyro bias (0.01 rad/s): the mean over four differs from that over five.
+    array = _magpie()
+    rng = np.random.default_rng(5)
+    sg, sa = np.full((5, 3), 5e-4), np.full((5, 3), 6e-3)
+    st, w = _stacks(array, sg, sa, int(25 * RATE), rng)
+    k0 = int(15 * RATE)
+    st.gyro[k0:, 1, 2] += 0.05
+    res = fdir.run_fdir(array, st, sg, sa)
+    (e,) = [e for e in res.events if e.kind == "fault"]
+    full, accel = fdir.refuse(array, st, np.ones_like(res.members["gyro"]), res.members["accel"])
+    plain, _ = fdir.refuse(array, st, res.members["gyro"], res.members["accel"])
+    out, _, ((og, oa),) = fdir.continuous_refuse(array, st, res, full, accel, 11 + 20, int(10 * RATE))
+    before, after = slice(k0 - int(5 * RATE), k0), slice(e.epoch, None)
+    bias_before = (full[before] - w[before]).mean(axis=0)
+    step = (plain[after] - w[after]).mean(axis=0) - bias_before
+    assert np.linalg.norm(step) > 1e-3  # what the plain re-fusion hands a filter at the exclusion
+    np.testing.assert_allclose((out[after] - w[after]).mean(axis=0), bias_before, atol=2e-4)
+    np.testing.assert_allclose(og, step, atol=2e-4)
+    np.testing.assert_allclose(out[: e.epoch], full[: e.epoch])
+    assert np.allclose(oa, 0.0, atol=1e-3)
+
+
 def test_geometry_limits_isolation():
     # Two IMUs: any gyro fault of one looks exactly like the other's (mirror signatures).
     two = build_array(axes_layout(2), "centroid")
