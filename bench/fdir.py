@@ -156,7 +156,7 @@ def far_hours(array, sg, sa, hours: float, config, rng) -> dict:
         for sensor, sig in (("gyro", sg), ("accel", sa)):
             model = fdir.parity_model(array, sensor, sig)
             th = fdir.Thresholds.make(
-                config.far_per_hour, RATE, L, model.dof, config.tests, config.persistence
+                config.far_per_hour, RATE, L, model.dof, config.tests, config.persistence, model
             )
             p, ok = fdir._parity(model, array, everyone, st, 0, st.t_ns.shape[0], everyone)
             s = fdir.statistic(model, th, p, ok, Bn, Bmin, adaptive=config.adaptive)
@@ -176,7 +176,7 @@ def main() -> None:
     ap.add_argument("--persistence", default=None, help="K/N (default: the library default)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--kinds", default=",".join(KINDS))
-    ap.add_argument("--test", default=None, help="chi2, bias or both (default: the library default)")
+    ap.add_argument("--test", default=None, help="bias, chi2, both or variance (default: bias)")
     ap.add_argument("--also-10x", action="store_true", help="false alarms at 10× the target too")
     ap.add_argument("--also-1of1", action="store_true", help="false alarms without persistence too")
     args = ap.parse_args()

@@ -79,8 +79,9 @@ def add_fdir_arguments(p) -> None:
     p.add_argument(
         "--test",
         default=d.tests,
-        choices=("chi2", "bias", "both"),
-        help="window chi-square, window-mean (bias GLR) test, or both (default %(default)s)",
+        choices=("chi2", "bias", "both", "variance"),
+        help="window chi-square, window-mean (bias GLR) test, both, or the window mean plus a "
+        "per-channel variance test for zero-mean faults (default %(default)s)",
     )
     p.add_argument(
         "--noise-inflation",

@@ -45,6 +45,8 @@ from vimu.fusion.correction import correct
 from vimu.fusion.timealign import cleaned, resample, shift_clock
 
 SENSORS = ("gyro", "accel")
+# bias: window mean; chi2: window χ²; both: bias + chi2; variance: bias + per-channel variance
+TESTS = ("bias", "chi2", "both", "variance")
 CHUNK_EPOCHS = 1 << 17  # statistics are computed this many epochs at a time (plus the history they need)
 
 
@@ -61,7 +63,9 @@ class FdirConfig:
     pd: detection probability the minimum detectable bias is quoted at.
     adaptive: scale T down by the baseline's parity variance where it exceeds the model's (vibration).
     tests: ``chi2`` (Σ|p|² over the window, χ²(window·dof)), ``bias`` (|Σp|²/window, the bias GLR,
-    χ²(dof): vibration averages out) or ``both`` (the false-alarm rate split between them).
+    χ²(dof): vibration averages out), ``both`` (the false-alarm rate split between them) or
+    ``variance`` (bias + the largest per-channel window variance along that channel's signature:
+    zero-mean faults such as noise bursts; the rate split between them).
     robust: divide T by the record's robust dispersion factor (:func:`dispersion_factor`, ≥ 1).
     require_confirmation: an alarm no single IMU's removal explains (leave-one-out clears for none:
     a shock, a common-mode inconsistency) is reported as rejected, not latched.
@@ -95,7 +99,7 @@ class FdirConfig:
             (self.noise_inflation > 0, "noise_inflation", "must be > 0"),
             (self.residual_margin > 0, "residual_margin", "must be > 0"),
             (0 < self.pd < 1, "pd", "must be in (0, 1)"),
-            (self.tests in ("chi2", "bias", "both"), "tests", "must be chi2, bias or both"),
+            (self.tests in TESTS, "tests", "must be one of " + ", ".join(TESTS)),
         )
         for ok, name, what in checks:
             if not ok:
@@ -122,6 +126,10 @@ class ParityModel:
     @property
     def dof(self) -> int:
         return int(self.B.shape[0])
+
+    def directions(self) -> np.ndarray:
+        """(d, 3N) each channel's unit signature: where extra noise on that channel shows in p."""
+        return self.B / np.maximum(np.linalg.norm(self.B, axis=0), 1e-300)[None, :]
 
     def parity_sigma(self) -> np.ndarray:
         """(N, 3) the bias on each IMU and axis that moves the parity by one σ per sample."""
@@ -217,8 +225,12 @@ LATCH_SIM_EPOCHS = 1 << 20
 _SIM_CHUNK = 1 << 17
 
 
-def _window_stat(test: str, p: np.ndarray, window: int) -> np.ndarray:
-    """(m − window,) the healthy statistic of parity p (d, m): ``bias`` |Σp|²/L, ``chi2`` Σ|p|²."""
+def _window_stat(test: str, p: np.ndarray, window: int, U: np.ndarray | None = None) -> np.ndarray:
+    """(m − window,) the healthy statistic of parity p (d, m): ``bias`` |Σp|²/L, ``chi2`` Σ|p|²,
+    ``variance`` max over channels c of Σ(u_cᵀp)² (U (d, c) the unit signatures)."""
+    if test == "variance":
+        q = np.cumsum((U.T @ p) ** 2, axis=1, dtype=np.float64)
+        return np.max(q[:, window:] - q[:, :-window], axis=0)
     if test == "bias":
         S = np.cumsum(p, axis=1, dtype=np.float64)
         z = S[:, window:] - S[:, :-window]
@@ -228,7 +240,9 @@ def _window_stat(test: str, p: np.ndarray, window: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=64)
-def latch_rate_curve(test: str, window: int, dof: int, k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+def latch_rate_curve(
+    test: str, window: int, dof: int, k: int, n: int, directions: bytes | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(h (g,), latch onsets per epoch (g,)) of a k-of-n persistence on white parity.
 
     A latch at level h starts at epoch j when k of the n statistics ending at j exceed h and not
@@ -237,14 +251,17 @@ def latch_rate_curve(test: str, window: int, dof: int, k: int, n: int) -> tuple[
     ``LATCH_SIM_EPOCHS`` of N(0, I) parity (a fixed seed: the same thresholds every run). The
     statistics of overlapping windows are strongly correlated, and the persistence needs the parity
     raised over k + window epochs: no closed form counts this, the simulation does.
+    directions: for ``variance``, the (dof, c) float64 unit signatures as bytes (the channels'
+    projections are correlated: the curve depends on them).
     """
-    rng = np.random.default_rng([window, dof, k, n, 0 if test == "bias" else 1])
-    D = dof if test == "bias" else window * dof
+    dirs = None if directions is None else np.frombuffer(directions).reshape(dof, -1).astype(np.float32)
+    rng = np.random.default_rng([window, dof, k, n, TESTS.index(test)])
+    D = {"bias": dof, "chi2": window * dof, "variance": window}[test]
     h0 = float(D)  # the healthy statistic's mean: the curve starts there
     lows, highs = [], []
     for _ in range(LATCH_SIM_EPOCHS // _SIM_CHUNK):
         p = rng.standard_normal((dof, _SIM_CHUNK + window + n), dtype=np.float32)
-        T = _window_stat(test, p, window)
+        T = _window_stat(test, p, window, dirs)
         # U_j below the curve's lowest level h0 matters as "below": partition only the windows
         # holding k statistics above h0.
         U = np.full(T.size - n + 1, h0 - 1.0)
@@ -257,13 +274,21 @@ def latch_rate_curve(test: str, window: int, dof: int, k: int, n: int) -> tuple[
         lows.append(lo[up])
         highs.append(hi[up])
     lo, hi = np.sort(np.concatenate(lows)), np.sort(np.concatenate(highs))
-    h = np.linspace(h0, 2 * float(special.gammainccinv(D / 2, 1e-9)), 2001)
+    top = 1e-9 / (1 if dirs is None else dirs.shape[1])
+    h = np.linspace(h0, 2 * float(special.gammainccinv(D / 2, top)), 2001)
     onsets = np.searchsorted(lo, h, side="right") - np.searchsorted(hi, h, side="right")
-    return h, np.minimum.accumulate(onsets) / float(LATCH_SIM_EPOCHS)
+    # Non-increasing in h: the tail as counted (the count rises from h0 to the mode first).
+    return h, np.maximum.accumulate(onsets[::-1])[::-1] / float(LATCH_SIM_EPOCHS)
 
 
 def persistent_threshold(
-    far_per_hour: float, rate_hz: float, window: int, dof: int, persistence: tuple[int, int], test: str
+    far_per_hour: float,
+    rate_hz: float,
+    window: int,
+    dof: int,
+    persistence: tuple[int, int],
+    test: str,
+    directions: np.ndarray | None = None,
 ) -> float:
     """The level at which k-of-n latches on healthy parity start ``far_per_hour`` times an hour.
 
@@ -273,7 +298,8 @@ def persistent_threshold(
     k, n = persistence
     if test == "chi2" and (k, n) == (1, 1):
         return threshold_for_far(far_per_hour, rate_hz, window, dof)  # exact upcrossings
-    h, rate = latch_rate_curve(test, window, dof, k, n)
+    key = None if directions is None else np.ascontiguousarray(directions, dtype=np.float64).tobytes()
+    h, rate = latch_rate_curve(test, window, dof, k, n, key)
     q = far_per_hour / (3600.0 * rate_hz)
     if rate[0] <= q:
         return float(h[0])
@@ -300,6 +326,7 @@ class Thresholds:
     full: float
     tail: float
     bias: float = np.inf  # threshold of the window-mean (bias GLR) test, χ²(dof)
+    variance: float = np.inf  # threshold of the per-channel variance test (window sums)
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -311,14 +338,21 @@ class Thresholds:
         dof: int,
         tests: str = "both",
         persistence: tuple[int, int] = (1, 1),
+        model: ParityModel | None = None,
     ) -> Thresholds:
         """Thresholds for ``tests`` (``chi2``, ``bias`` or ``both``; both share the rate half and half)
         whose k-of-n ``persistence`` latches start ``far_per_hour`` times an hour on healthy parity."""
-        far = far_per_hour / 2 if tests == "both" else far_per_hour
+        far = far_per_hour / 2 if tests in ("both", "variance") else far_per_hour
         kn = tuple(persistence)
-        h = persistent_threshold(far, rate_hz, window, dof, kn, "chi2") if tests != "bias" else np.inf
+        chi2 = tests in ("chi2", "both")
+        h = persistent_threshold(far, rate_hz, window, dof, kn, "chi2") if chi2 else np.inf
         hb = persistent_threshold(far, rate_hz, window, dof, kn, "bias") if tests != "chi2" else np.inf
-        return cls(window, dof, h, float(special.gammaincc(window * dof / 2, h / 2)), hb)
+        hv = np.inf
+        if tests == "variance":
+            if model is None:
+                raise VimuError("the variance test needs the parity model", source="fdir", field="tests")
+            hv = persistent_threshold(far, rate_hz, window, dof, kn, "variance", model.directions())
+        return cls(window, dof, h, float(special.gammaincc(window * dof / 2, h / 2)), hb, hv)
 
     def at(self, count: np.ndarray) -> np.ndarray:
         """(n,) thresholds for windows holding ``count`` valid epochs (NaN where none)."""
@@ -476,11 +510,15 @@ class Statistic:
     scale: np.ndarray
     Tb: np.ndarray  # window-mean (bias GLR) statistic, χ²(d) when healthy
     hb: np.ndarray
+    Tv: np.ndarray | None = None  # largest per-channel window variance (window sum of L when healthy)
+    hv: np.ndarray | None = None
+    Tvc: np.ndarray | None = None  # (k, 3N) per channel
 
     def ratio(self) -> np.ndarray:
-        """(k,) the larger of T/h and Tb/hb (> 1: an alarm; NaN: no decision)."""
+        """(k,) the largest of T/h, Tb/hb, Tv/hv (> 1: an alarm; NaN: no decision)."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.fmax(self.T / self.h, self.Tb / self.hb)
+            r = np.fmax(self.T / self.h, self.Tb / self.hb)
+            return r if self.Tv is None else np.fmax(r, self.Tv / self.hv)
 
 
 def statistic(
@@ -548,7 +586,23 @@ def statistic(
         Tb /= scale / dispersion
     Tb /= bias_dispersion
     hb = np.where(np.isfinite(h) | (bcnt >= min_baseline_n) & (cnt > 0), thresholds.bias, np.nan)
-    return Statistic(T, h, z, cnt, b, scale, Tb, hb)
+    out = Statistic(T, h, z, cnt, b, scale, Tb, hb)
+    if np.isfinite(thresholds.variance):
+        # Per channel c: Σ_window (u_cᵀ(p − b))², scaled to a full window, divided by its own mean
+        # over the trailing baseline where that exceeds the healthy L (vibration, as for Tb).
+        U = model.directions()
+        P, bu = parity @ U, b @ U
+        S1u, S2u = _windowed(P, L), _windowed(P * P, L)
+        Tvc = (S2u - 2 * bu * S1u + cnt[:, None] * bu * bu) * (L / np.maximum(cnt, 1))[:, None]
+        Tvc /= 1.0 + 1.0 / np.maximum(bcnt, 1)[:, None]
+        if frozen is None and adaptive:
+            live = ((cnt > 0) & (bcnt >= min_baseline_n)).astype(float)
+            Q, C = np.cumsum(Tvc * live[:, None], axis=0), np.cumsum(live)
+            mean = (pick(Q, e) - pick(Q, s)) / np.maximum(pick(C, e) - pick(C, s), 1.0)[:, None]
+            Tvc = Tvc / np.maximum(mean / L, 1.0)
+        out.Tvc, out.Tv = Tvc, Tvc.max(axis=1)
+        out.hv = np.where(np.isfinite(hb), thresholds.variance, np.nan)
+    return out
 
 
 def bias_dispersion_factor(Tb: np.ndarray, dof: int, quantile: float = 0.5) -> float:
@@ -609,7 +663,7 @@ class FdirEvent:
     statistic: float
     threshold: float
     isolation: str = "glr"  # "glr" (confirmed), "leave-one-out", "unconfirmed", "not isolable"
-    test: str = "chi2"  # which statistic fired: "chi2" (window χ²) or "bias" (window mean)
+    test: str = "chi2"  # which statistic fired: "chi2" (window χ²), "bias" (window mean), "variance"
     glr_scores: dict[str, float] = field(default_factory=dict)
     loo_ratio: dict[str, float] = field(default_factory=dict)  # leave-one-out T / threshold
     epoch: int = -1
@@ -621,16 +675,19 @@ class FdirEvent:
 @dataclass
 class SensorTrace:
     """The statistics actually monitored for one sensor, per epoch (NaN where no decision):
-    T, h the window χ² and its threshold, Tb, hb the window-mean test and its threshold."""
+    T, h the window χ² and its threshold, Tb, hb the window-mean test and its threshold, Tv, hv the
+    per-channel variance test and its threshold (NaN throughout unless ``tests`` is ``variance``)."""
 
     T: np.ndarray
     h: np.ndarray
     Tb: np.ndarray
     hb: np.ndarray
+    Tv: np.ndarray
+    hv: np.ndarray
 
     @classmethod
     def empty(cls, m: int) -> SensorTrace:
-        return cls(*(np.full(m, np.nan) for _ in range(4)))
+        return cls(*(np.full(m, np.nan) for _ in range(6)))
 
     def fill(self, lo: int, hi: int, st: Statistic, off: int) -> None:
         self.T[lo:hi], self.h[lo:hi], self.Tb[lo:hi], self.hb[lo:hi] = (
@@ -639,14 +696,16 @@ class SensorTrace:
             st.Tb[off:],
             st.hb[off:],
         )
+        if st.Tv is not None:
+            self.Tv[lo:hi], self.hv[lo:hi] = st.Tv[off:], st.hv[off:]
 
     def blank(self, k: int) -> None:
-        for a in (self.T, self.h, self.Tb, self.hb):
+        for a in (self.T, self.h, self.Tb, self.hb, self.Tv, self.hv):
             a[k:] = np.nan
 
     def ratio(self) -> np.ndarray:
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.fmax(self.T / self.h, self.Tb / self.hb)
+            return np.fmax(np.fmax(self.T / self.h, self.Tb / self.hb), self.Tv / self.hv)
 
 
 @dataclass
@@ -711,6 +770,7 @@ class _Monitor:
                         model.dof,
                         self.config.tests,
                         self.config.persistence,
+                        model,
                     )
                     self._models[key] = (model, th)
         return self._models[key]
@@ -868,8 +928,13 @@ def _isolate(
     T, h, test = float(st.T[local]), float(st.h[local]), "chi2"
     if not st.T[local] > st.h[local]:
         T, h, test = float(st.Tb[local]), float(st.hb[local]), "bias"
-    glr = np.einsum("ide,e->id", model.proj, z)
-    scores = np.sum(glr**2, axis=1) / cnt
+    if st.Tv is not None and not st.Tb[local] > st.hb[local] and st.Tv[local] > st.hv[local]:
+        T, h, test = float(st.Tv[local]), float(st.hv[local]), "variance"
+    if test == "variance":  # the channel whose variance rose most names the IMU
+        scores = st.Tvc[local].reshape(-1, 3).max(axis=1) / max(st.hv[local], 1e-300)
+    else:
+        glr = np.einsum("ide,e->id", model.proj, z)
+        scores = np.sum(glr**2, axis=1) / cnt
     names = model.names
     ev = FdirEvent(
         0,
@@ -1222,7 +1287,9 @@ def detectability(
         except VimuError as err:
             out[sensor] = {"dof": 0, "note": err.message}
             continue
-        th = Thresholds.make(config.far_per_hour, rate_hz, L, model.dof, config.tests, config.persistence)
+        th = Thresholds.make(
+            config.far_per_hour, rate_hz, L, model.dof, config.tests, config.persistence, model
+        )
         test = "chi2" if config.tests == "chi2" else "bias"
         out[sensor] = {
             "dof": model.dof,

@@ -59,7 +59,7 @@ def run(args) -> int:
         "events_detail": summary["events"],
     }
     for s, tr in out.fdir.traces.items():
-        for test, (T, h) in (("chi2", (tr.T, tr.h)), ("mean", (tr.Tb, tr.hb))):
+        for test, (T, h) in (("chi2", (tr.T, tr.h)), ("mean", (tr.Tb, tr.hb)), ("variance", (tr.Tv, tr.hv))):
             fin = np.isfinite(h) & np.isfinite(T)
             ratio = T[fin] / h[fin]
             doc[f"{s}_{test}_over_threshold"] = {
