@@ -142,6 +142,28 @@ def test_refusion_keeps_the_output_bias_continuous_across_an_exclusion():
     assert np.allclose(oa, 0.0, atol=1e-3)
 
 
+def test_variance_test_catches_a_noise_burst_before_the_window_mean(monkeypatch):
+    # Shorter latch-rate simulations keep this fast; the curves are cached, so clear them around it.
+    monkeypatch.setattr(fdir, "LATCH_SIM_EPOCHS", 1 << 18)
+    fdir.latch_rate_curve.cache_clear()
+    array = _magpie()
+    rng = np.random.default_rng(7)
+    sg, sa = np.full((5, 3), 5e-4), np.full((5, 3), 6e-3)
+    st, _ = _stacks(array, sg, sa, int(25 * RATE), rng)
+    k0 = int(15 * RATE)
+    st.gyro[k0:, 2, 0] += rng.standard_normal(st.gyro.shape[0] - k0) * 3 * 5e-4  # σ × √10 on imu3 gx
+    try:
+        plain = fdir.run_fdir(array, st, sg, sa, sensors=("gyro",))
+        var = fdir.run_fdir(array, st, sg, sa, fdir.FdirConfig(tests="variance"), sensors=("gyro",))
+    finally:
+        fdir.latch_rate_curve.cache_clear()
+    # The window mean sees the burst only by chance, late (its variance rises too): not in 0.5 s.
+    assert all((p.epoch - k0) / RATE > 0.5 for p in plain.events)
+    (e,) = var.events
+    assert (e.imu, e.sensor, e.test) == ("imu3", "gyro", "variance")
+    assert 0 < (e.epoch - k0) / RATE <= 0.5
+
+
 def test_geometry_limits_isolation():
     # Two IMUs: any gyro fault of one looks exactly like the other's (mirror signatures).
     two = build_array(axes_layout(2), "centroid")
