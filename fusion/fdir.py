@@ -12,9 +12,11 @@ A bias ``b`` on channel j of IMU i moves it by ``b·s_ij``, ``s_ij = Vᵀ W e_ij
 Detection. Slow biases differ per IMU and would sit in ``p`` forever, so a trailing baseline (the
 mean of ``p`` over ``baseline_s`` ending where the window starts) is removed; the statistic is
 ``T_k = Σ_{j in window k} |p_j − b_k|² / (1 + 1/c_k)`` (c_k baseline epochs), χ² with window×dof
-degrees of freedom when the IMUs are healthy. Its threshold sets the rate of upcrossings of the
-sliding-window statistic to the target false-alarm rate per hour (exact for white parity, see
-:func:`threshold_for_far`); an alarm latches after ``k`` of ``n`` consecutive epochs above it.
+degrees of freedom when the IMUs are healthy; the default test is the window mean's
+``|Σ(p − b)|²/L`` (χ²(d): vibration averages out), and ``variance`` adds each channel's window
+variance along its signature (zero-mean faults). An alarm latches after ``k`` of ``n`` consecutive
+epochs above the threshold, which is set so that such latches start at the target false-alarm
+rate per hour on healthy parity (:func:`latch_rate_curve`, :func:`persistent_threshold`).
 
 Isolation. The generalized likelihood ratio of "a constant bias on IMU i" over the window is
 ``g_i = |P_i z|² / L`` with ``z`` the window's summed parity and ``P_i`` the projector onto IMU
