@@ -1072,8 +1072,12 @@ class Segment:
     accel_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # m/s² removed
 
 
-def segments(array: ImuArray, result: FdirResult, t_ns: np.ndarray) -> list[Segment]:
-    """The member sets in force over the record (one per event, the first from the start)."""
+def segments(
+    array: ImuArray, result: FdirResult, t_ns: np.ndarray, sigma_scale: float = 1.0
+) -> list[Segment]:
+    """The member sets in force over the record (one per event, the first from the start).
+
+    sigma_scale: factor from the whitening σ to the noise σ (1 / the residual margin)."""
     starts = [0] + sorted({e.epoch for e in result.events})
     out = []
     for k in starts:
@@ -1081,8 +1085,8 @@ def segments(array: ImuArray, result: FdirResult, t_ns: np.ndarray) -> list[Segm
         sg, sa = array.subset(gm), array.subset(am)
         try:
             gg, ga = sg.gains()["gyro"], sa.gains()["accel"]
-            vg = np.sqrt(np.diag(sg.covariance(result.sigma["gyro"][gm], "gyro")))
-            va = np.sqrt(np.diag(sa.covariance(result.sigma["accel"][am], "accel")))
+            vg = np.sqrt(np.diag(sg.covariance(result.sigma["gyro"][gm] * sigma_scale, "gyro")))
+            va = np.sqrt(np.diag(sa.covariance(result.sigma["accel"][am] * sigma_scale, "accel")))
         except VimuError:
             gg = ga = vg = va = np.full(3, np.nan)
         out.append(
@@ -1223,13 +1227,11 @@ def fdir_fusion(
     gaps = [fusion_config.max_gap_periods * nominal_period_ns(streams[n].t_ns) for n in s.names]
     stacks = aligned_stacks(streams, calibs, s.names, result.samples.t_ns, gaps, biases)
     sg, sa = member_sigmas(s, calibs, noise)
-    if noise == "residual":
-        margin = (config or FdirConfig()).residual_margin
-        sg, sa = sg * margin, sa * margin
-    fd = run_fdir(result.array, stacks, sg, sa, config)
-    segs = segments(result.array, fd, stacks.t_ns)
+    cfg = config or FdirConfig()
+    margin = cfg.residual_margin if noise == "residual" else 1.0
+    fd = run_fdir(result.array, stacks, sg * margin, sa * margin, cfg)
+    segs = segments(result.array, fd, stacks.t_ns, 1.0 / margin)
     if fd.events:
-        cfg = config or FdirConfig()
         rate = stacks.rate_hz
         gap = int(round(cfg.window_s * rate)) + cfg.persistence[1]
         span = max(1, int(round(cfg.baseline_s * rate)))
@@ -1246,7 +1248,6 @@ def fdir_fusion(
         if result.alpha is not None:
             result.alpha = np.concatenate([result.alpha[:k], np.full((int(keep.sum()), 3), np.nan)])
         result.n_used = np.concatenate([result.n_used[:k], result.n_used[k:][keep]])
-    margin = (config or FdirConfig()).residual_margin if noise == "residual" else 1.0
     return FdirFusion(result, fd, stacks, segs, noise, margin)
 
 
