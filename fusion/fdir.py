@@ -222,8 +222,8 @@ def threshold_for_far(far_per_hour: float, rate_hz: float, window: int, dof: int
 
 
 # Latch rates are measured on this many epochs of simulated white parity (one curve per test,
-# window, dof and persistence, cached); below ~50 latches the tail is extrapolated (quadratic in log).
-LATCH_SIM_EPOCHS = 1 << 20
+# window, dof and persistence, cached); below ~50 latches the tail is extrapolated (cubic in log).
+LATCH_SIM_EPOCHS = 1 << 21
 _SIM_CHUNK = 1 << 17
 
 
@@ -295,7 +295,8 @@ def persistent_threshold(
     """The level at which k-of-n latches on healthy parity start ``far_per_hour`` times an hour.
 
     From :func:`latch_rate_curve`: interpolated where the simulation holds ≥ 50 latches, else
-    log(rate) is fitted by a quadratic in h over the curve's tail (5–3000 latches) and solved.
+    log(rate) is fitted by a cubic in h over the curve's tail (5–30000 latches) and solved (a
+    lower order where the cubic would turn up before reaching the target).
     """
     k, n = persistence
     if test == "chi2" and (k, n) == (1, 1):
@@ -309,14 +310,15 @@ def persistent_threshold(
     j = int(np.flatnonzero(rate > q)[-1])  # last level still above the target
     if counts[min(j + 1, len(h) - 1)] >= 50:
         return float(np.interp(np.log(q), np.log(rate[j : j + 2])[::-1], h[j : j + 2][::-1]))
-    sel = (counts >= 5) & (counts <= 3000)
+    sel = (counts >= 5) & (counts <= 30000)
     x, y, w = h[sel], np.log(rate[sel]), np.sqrt(counts[sel])
-    c = np.polyfit(x, y, 2, w=w)
-    if c[0] > 0:  # a tail that would turn up again: keep its slope only
-        c = np.r_[0.0, np.polyfit(x, y, 1, w=w)]
     grid = np.linspace(x[0], x[-1] + 10 * (x[-1] - x[0]) + 10, 20001)
-    below = np.flatnonzero(np.polyval(c, grid) <= np.log(q))
-    return float(grid[below[0]] if below.size else grid[-1])
+    for deg in (3, 2, 1):  # the lowest-order fit whose tail keeps falling, from the cubic down
+        v = np.polyval(np.polyfit(x, y, deg, w=w), grid)
+        below = np.flatnonzero(v <= np.log(q))
+        if below.size and np.all(np.diff(v[: below[0] + 1]) <= 0):
+            return float(grid[below[0]])
+    return float(grid[-1])
 
 
 @dataclass(frozen=True)
