@@ -144,7 +144,7 @@ def test_refusion_keeps_the_output_bias_continuous_across_an_exclusion():
 
 def test_variance_test_catches_a_noise_burst_before_the_window_mean(monkeypatch):
     # Shorter latch-rate simulations keep this fast; the curves are cached, so clear them around it.
-    monkeypatch.setattr(fdir, "LATCH_SIM_EPOCHS", 1 << 18)
+    monkeypatch.setattr(fdir, "LATCH_SIM_EPOCHS", 1 << 20)
     fdir.latch_rate_curve.cache_clear()
     array = _magpie()
     rng = np.random.default_rng(7)
