@@ -916,6 +916,28 @@ def run_fdir(
     )
 
 
+def _single_look_ratio(
+    st: Statistic, model: ParityModel, window: int, config: FdirConfig, rate: float
+) -> float:
+    """The last epoch's statistic over its *single-look* threshold (> 1: inconsistent).
+
+    Leave-one-out asks whether the remaining IMUs agree at one epoch, not whether they would
+    latch: the persistent thresholds are set for k of n epochs and a healthy array exceeds them
+    at a single epoch a few percent of the time. Here each test's threshold is its χ² quantile
+    at the target's per-epoch probability (the variance test's over its channels).
+    """
+    far = config.far_per_hour / (2 if config.tests in ("both", "variance") else 1)
+    q = far / (3600.0 * rate)
+    d = model.dof
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = float(st.Tb[-1] / (2 * special.gammainccinv(d / 2, q))) if config.tests != "chi2" else np.nan
+        if config.tests in ("chi2", "both"):
+            r = float(np.fmax(r, st.T[-1] / (2 * special.gammainccinv(window * d / 2, q))))
+        if st.Tv is not None:
+            r = float(np.fmax(r, st.Tv[-1] / (2 * special.gammainccinv(window / 2, q / model.B.shape[1]))))
+    return r
+
+
 def _isolate(
     mon: _Monitor,
     sensor: str,
@@ -967,7 +989,7 @@ def _isolate(
         a = max(0, k + 1 - mon.window - Bn)
         p, ok = _parity(m2, mon.array, sub, stacks, a, k + 1, members["gyro"])
         s2 = mon.statistic(sensor, m2, th2, p, ok, Bn, min(Bmin, k + 1 - a - mon.window))
-        r = s2.ratio()[-1]
+        r = _single_look_ratio(s2, m2, mon.window, mon.config, mon.rate)
         if np.isfinite(r):
             ratios[j] = r
     ev.loo_ratio = {n: (float(r) if np.isfinite(r) else None) for n, r in zip(names, ratios, strict=True)}
