@@ -311,7 +311,8 @@ def persistent_threshold(
     if counts[min(j + 1, len(h) - 1)] >= 50:
         return float(np.interp(np.log(q), np.log(rate[j : j + 2])[::-1], h[j : j + 2][::-1]))
     # The tail only: past the curve's plateau (the envelope is flat up to the count's mode).
-    sel = (counts >= 5) & (counts <= min(30000.0, 0.7 * counts[0]))
+    tail = np.arange(h.size) >= np.flatnonzero(counts < counts[0])[0]
+    sel = tail & (counts >= 5) & (counts <= 30000)
     x, y, w = h[sel], np.log(rate[sel]), np.sqrt(counts[sel])
     grid = np.linspace(x[0], x[-1] + 10 * (x[-1] - x[0]) + 10, 20001)
     for deg in (3, 2, 1):  # the lowest-order fit whose tail keeps falling, from the cubic down
