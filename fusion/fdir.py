@@ -12,9 +12,11 @@ A bias ``b`` on channel j of IMU i moves it by ``b·s_ij``, ``s_ij = Vᵀ W e_ij
 Detection. Slow biases differ per IMU and would sit in ``p`` forever, so a trailing baseline (the
 mean of ``p`` over ``baseline_s`` ending where the window starts) is removed; the statistic is
 ``T_k = Σ_{j in window k} |p_j − b_k|² / (1 + 1/c_k)`` (c_k baseline epochs), χ² with window×dof
-degrees of freedom when the IMUs are healthy. Its threshold sets the rate of upcrossings of the
-sliding-window statistic to the target false-alarm rate per hour (exact for white parity, see
-:func:`threshold_for_far`); an alarm latches after ``k`` of ``n`` consecutive epochs above it.
+degrees of freedom when the IMUs are healthy; the default test is the window mean's
+``|Σ(p − b)|²/L`` (χ²(d): vibration averages out), and ``variance`` adds each channel's window
+variance along its signature (zero-mean faults). An alarm latches after ``k`` of ``n`` consecutive
+epochs above the threshold, which is set so that such latches start at the target false-alarm
+rate per hour on healthy parity (:func:`latch_rate_curve`, :func:`persistent_threshold`).
 
 Isolation. The generalized likelihood ratio of "a constant bias on IMU i" over the window is
 ``g_i = |P_i z|² / L`` with ``z`` the window's summed parity and ``P_i`` the projector onto IMU
@@ -31,6 +33,7 @@ Vectorized over epochs (cumulative sums) and chunked: a loop runs per event, nev
 from __future__ import annotations
 
 import functools
+import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
@@ -44,6 +47,8 @@ from vimu.fusion.correction import correct
 from vimu.fusion.timealign import cleaned, resample, shift_clock
 
 SENSORS = ("gyro", "accel")
+# bias: window mean; chi2: window χ²; both: bias + chi2; variance: bias + per-channel variance
+TESTS = ("bias", "chi2", "both", "variance")
 CHUNK_EPOCHS = 1 << 17  # statistics are computed this many epochs at a time (plus the history they need)
 
 
@@ -60,10 +65,15 @@ class FdirConfig:
     pd: detection probability the minimum detectable bias is quoted at.
     adaptive: scale T down by the baseline's parity variance where it exceeds the model's (vibration).
     tests: ``chi2`` (Σ|p|² over the window, χ²(window·dof)), ``bias`` (|Σp|²/window, the bias GLR,
-    χ²(dof): vibration averages out) or ``both`` (the false-alarm rate split between them).
+    χ²(dof): vibration averages out), ``both`` (the false-alarm rate split between them) or
+    ``variance`` (bias + the largest per-channel window variance along that channel's signature:
+    zero-mean faults such as noise bursts; the rate split between them).
     robust: divide T by the record's robust dispersion factor (:func:`dispersion_factor`, ≥ 1).
     require_confirmation: an alarm no single IMU's removal explains (leave-one-out clears for none:
     a shock, a common-mode inconsistency) is reported as rejected, not latched.
+    residual_margin: factor on the fusion's residual σ estimate when :func:`fdir_fusion` whitens with
+    it (recorded data: the per-sample residual σ says nothing of the heavy, motion-correlated tails
+    of the window mean that vibration and five asynchronous clocks leave; docs/fdir.md measures it).
     """
 
     far_per_hour: float = 1.0
@@ -78,6 +88,7 @@ class FdirConfig:
     robust: bool = False
     tests: str = "bias"
     require_confirmation: bool = True
+    residual_margin: float = 4.0
 
     def __post_init__(self) -> None:
         k, n = self.persistence
@@ -88,8 +99,9 @@ class FdirConfig:
             (1 <= k <= n, "persistence", "needs 1 <= k <= n"),
             (self.clear_s is None or self.clear_s > 0, "clear_s", "must be > 0"),
             (self.noise_inflation > 0, "noise_inflation", "must be > 0"),
+            (self.residual_margin > 0, "residual_margin", "must be > 0"),
             (0 < self.pd < 1, "pd", "must be in (0, 1)"),
-            (self.tests in ("chi2", "bias", "both"), "tests", "must be chi2, bias or both"),
+            (self.tests in TESTS, "tests", "must be one of " + ", ".join(TESTS)),
         )
         for ok, name, what in checks:
             if not ok:
@@ -116,6 +128,10 @@ class ParityModel:
     @property
     def dof(self) -> int:
         return int(self.B.shape[0])
+
+    def directions(self) -> np.ndarray:
+        """(d, 3N) each channel's unit signature: where extra noise on that channel shows in p."""
+        return self.B / np.maximum(np.linalg.norm(self.B, axis=0), 1e-300)[None, :]
 
     def parity_sigma(self) -> np.ndarray:
         """(N, 3) the bias on each IMU and axis that moves the parity by one σ per sample."""
@@ -205,6 +221,108 @@ def threshold_for_far(far_per_hour: float, rate_hz: float, window: int, dof: int
     return float(optimize.brentq(g, lo, hi, xtol=1e-6 * D))
 
 
+# Latch rates are measured on this many epochs of simulated white parity (one curve per test,
+# window, dof and persistence, cached); below ~50 latches the tail is extrapolated (cubic in log).
+LATCH_SIM_EPOCHS = 1 << 21
+_SIM_CHUNK = 1 << 17
+
+
+def _window_stat(test: str, p: np.ndarray, window: int, U: np.ndarray | None = None) -> np.ndarray:
+    """(m − window,) the healthy statistic of parity p (d, m): ``bias`` |Σp|²/L, ``chi2`` Σ|p|²,
+    ``variance`` max over channels c of Σ(u_cᵀp)² (U (d, c) the unit signatures)."""
+    if test == "variance":
+        q = np.cumsum((U.T @ p) ** 2, axis=1, dtype=np.float64)
+        return np.max(q[:, window:] - q[:, :-window], axis=0)
+    if test == "bias":
+        S = np.cumsum(p, axis=1, dtype=np.float64)
+        z = S[:, window:] - S[:, :-window]
+        return np.einsum("ij,ij->j", z, z) / window
+    q = np.cumsum(np.einsum("ij,ij->j", p, p), dtype=np.float64)
+    return q[window:] - q[:-window]
+
+
+@functools.lru_cache(maxsize=64)
+def latch_rate_curve(
+    test: str, window: int, dof: int, k: int, n: int, directions: bytes | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(h (g,), latch onsets per epoch (g,)) of a k-of-n persistence on white parity.
+
+    A latch at level h starts at epoch j when k of the n statistics ending at j exceed h and not
+    k of those ending at j − 1: with U_j the k-th largest of the last n statistics, when
+    U_{j−1} ≤ h < U_j. Counted for every h at once from the (U_{j−1}, U_j) pairs, over
+    ``LATCH_SIM_EPOCHS`` of N(0, I) parity (a fixed seed: the same thresholds every run). The
+    statistics of overlapping windows are strongly correlated, and the persistence needs the parity
+    raised over k + window epochs: no closed form counts this, the simulation does.
+    directions: for ``variance``, the (dof, c) float64 unit signatures as bytes (the channels'
+    projections are correlated: the curve depends on them).
+    """
+    dirs = None if directions is None else np.frombuffer(directions).reshape(dof, -1).astype(np.float32)
+    rng = np.random.default_rng([window, dof, k, n, TESTS.index(test)])
+    D = {"bias": dof, "chi2": window * dof, "variance": window}[test]
+    h0 = float(D)  # the healthy statistic's mean: the curve starts there
+    lows, highs = [], []
+    for _ in range(LATCH_SIM_EPOCHS // _SIM_CHUNK):
+        p = rng.standard_normal((dof, _SIM_CHUNK + window + n), dtype=np.float32)
+        T = _window_stat(test, p, window, dirs)
+        # U_j below the curve's lowest level h0 matters as "below": partition only the windows
+        # holding k statistics above h0.
+        U = np.full(T.size - n + 1, h0 - 1.0)
+        cand = np.flatnonzero(_windowed((T > h0).astype(np.int64), n)[n - 1 :] >= k)
+        if cand.size:
+            rows = np.lib.stride_tricks.sliding_window_view(T, n)[cand]
+            U[cand] = np.partition(rows, n - k, axis=1)[:, n - k]
+        lo, hi = U[:-1][-_SIM_CHUNK:], U[1:][-_SIM_CHUNK:]
+        up = hi > lo
+        lows.append(lo[up])
+        highs.append(hi[up])
+    lo, hi = np.sort(np.concatenate(lows)), np.sort(np.concatenate(highs))
+    top = 1e-9 / (1 if dirs is None else dirs.shape[1])
+    h = np.linspace(h0, 2 * float(special.gammainccinv(D / 2, top)), 2001)
+    onsets = np.searchsorted(lo, h, side="right") - np.searchsorted(hi, h, side="right")
+    # Non-increasing in h: the tail as counted (the count rises from h0 to the mode first).
+    return h, np.maximum.accumulate(onsets[::-1])[::-1] / float(LATCH_SIM_EPOCHS)
+
+
+def persistent_threshold(
+    far_per_hour: float,
+    rate_hz: float,
+    window: int,
+    dof: int,
+    persistence: tuple[int, int],
+    test: str,
+    directions: np.ndarray | None = None,
+) -> float:
+    """The level at which k-of-n latches on healthy parity start ``far_per_hour`` times an hour.
+
+    From :func:`latch_rate_curve`: interpolated where the simulation holds ≥ 50 latches, else
+    log(rate) is fitted by a cubic in h over the curve's tail (5–30000 latches) and solved (a
+    lower order where the cubic would turn up before reaching the target).
+    """
+    k, n = persistence
+    if test == "chi2" and (k, n) == (1, 1):
+        return threshold_for_far(far_per_hour, rate_hz, window, dof)  # exact upcrossings
+    key = None if directions is None else np.ascontiguousarray(directions, dtype=np.float64).tobytes()
+    h, rate = latch_rate_curve(test, window, dof, k, n, key)
+    q = far_per_hour / (3600.0 * rate_hz)
+    if rate[0] <= q:
+        return float(h[0])
+    counts = rate * LATCH_SIM_EPOCHS
+    j = int(np.flatnonzero(rate > q)[-1])  # last level still above the target
+    if counts[min(j + 1, len(h) - 1)] >= 50:
+        return float(np.interp(np.log(q), np.log(rate[j : j + 2])[::-1], h[j : j + 2][::-1]))
+    # The tail only: past the curve's plateau (the envelope is flat up to the count's mode).
+    tail = np.arange(h.size) >= np.flatnonzero(counts < counts[0])[0]
+    sel = tail & (counts >= 5) & (counts <= 30000)
+    x, y, w = h[sel], np.log(rate[sel]), np.sqrt(counts[sel])
+    grid = np.linspace(x[0], x[-1] + 10 * (x[-1] - x[0]) + 10, 20001)
+    for deg in (3, 2, 1):  # the lowest-order fit whose tail keeps falling, from the cubic down
+        v = np.polyval(np.polyfit(x, y, deg, w=w), grid)
+        below = np.flatnonzero(v <= np.log(q))
+        if below.size and np.all(np.diff(v[: below[0] + 1]) <= 0):
+            return float(grid[below[0]])
+    return float(grid[-1])
+
+
 @dataclass(frozen=True)
 class Thresholds:
     """Threshold per number of valid epochs in the window (same tail probability as a full one)."""
@@ -214,17 +332,33 @@ class Thresholds:
     full: float
     tail: float
     bias: float = np.inf  # threshold of the window-mean (bias GLR) test, χ²(dof)
+    variance: float = np.inf  # threshold of the per-channel variance test (window sums)
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def make(
-        cls, far_per_hour: float, rate_hz: float, window: int, dof: int, tests: str = "both"
+        cls,
+        far_per_hour: float,
+        rate_hz: float,
+        window: int,
+        dof: int,
+        tests: str = "both",
+        persistence: tuple[int, int] = (1, 1),
+        model: ParityModel | None = None,
     ) -> Thresholds:
-        """Thresholds for ``tests`` (``chi2``, ``bias`` or ``both``; both share the rate half and half)."""
-        far = far_per_hour / 2 if tests == "both" else far_per_hour
-        h = threshold_for_far(far, rate_hz, window, dof) if tests != "bias" else np.inf
-        hb = bias_threshold(far, rate_hz, window, dof) if tests != "chi2" else np.inf
-        return cls(window, dof, h, float(special.gammaincc(window * dof / 2, h / 2)), hb)
+        """Thresholds for ``tests`` (``chi2``, ``bias`` or ``both``; both share the rate half and half)
+        whose k-of-n ``persistence`` latches start ``far_per_hour`` times an hour on healthy parity."""
+        far = far_per_hour / 2 if tests in ("both", "variance") else far_per_hour
+        kn = tuple(persistence)
+        chi2 = tests in ("chi2", "both")
+        h = persistent_threshold(far, rate_hz, window, dof, kn, "chi2") if chi2 else np.inf
+        hb = persistent_threshold(far, rate_hz, window, dof, kn, "bias") if tests != "chi2" else np.inf
+        hv = np.inf
+        if tests == "variance":
+            if model is None:
+                raise VimuError("the variance test needs the parity model", source="fdir", field="tests")
+            hv = persistent_threshold(far, rate_hz, window, dof, kn, "variance", model.directions())
+        return cls(window, dof, h, float(special.gammaincc(window * dof / 2, h / 2)), hb, hv)
 
     def at(self, count: np.ndarray) -> np.ndarray:
         """(n,) thresholds for windows holding ``count`` valid epochs (NaN where none)."""
@@ -240,22 +374,6 @@ class Thresholds:
                 )
             out[count == c] = self._cache[c]
         return out
-
-
-@functools.lru_cache(maxsize=256)
-def _thresholds(far_per_hour: float, rate_hz: float, window: int, dof: int, tests: str) -> tuple:
-    far = far_per_hour / 2 if tests == "both" else far_per_hour
-    h = threshold_for_far(far, rate_hz, window, dof) if tests != "bias" else np.inf
-    hb = bias_threshold(far, rate_hz, window, dof) if tests != "chi2" else np.inf
-    return window, dof, h, float(special.gammaincc(window * dof / 2, h / 2)), hb
-
-
-def bias_threshold(far_per_hour: float, rate_hz: float, window: int, dof: int) -> float:
-    """χ²(dof) threshold of the window-mean test: one independent look per window length, each
-    with false-alarm probability far·window/(3600·rate) (the windows overlap, so this is the
-    rate of separate alarm episodes; measured in bench/fdir.py)."""
-    tail = far_per_hour * window / (3600.0 * rate_hz)
-    return float(2 * special.gammainccinv(dof / 2, min(tail, 0.5)))
 
 
 def minimum_detectable_bias(
@@ -398,11 +516,15 @@ class Statistic:
     scale: np.ndarray
     Tb: np.ndarray  # window-mean (bias GLR) statistic, χ²(d) when healthy
     hb: np.ndarray
+    Tv: np.ndarray | None = None  # largest per-channel window variance (window sum of L when healthy)
+    hv: np.ndarray | None = None
+    Tvc: np.ndarray | None = None  # (k, 3N) per channel
 
     def ratio(self) -> np.ndarray:
-        """(k,) the larger of T/h and Tb/hb (> 1: an alarm; NaN: no decision)."""
+        """(k,) the largest of T/h, Tb/hb, Tv/hv (> 1: an alarm; NaN: no decision)."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.fmax(self.T / self.h, self.Tb / self.hb)
+            r = np.fmax(self.T / self.h, self.Tb / self.hb)
+            return r if self.Tv is None else np.fmax(r, self.Tv / self.hv)
 
 
 def statistic(
@@ -458,23 +580,49 @@ def statistic(
     h[bcnt < min_baseline_n] = np.nan
     z = S1 - cnt[:, None] * b
     # Window-mean test: Var z = cnt (1 + cnt / bcnt) per dof for white parity.
-    Tb = np.sum(z * z, axis=1) / (np.maximum(cnt, 1) * (1.0 + cnt / np.maximum(bcnt, 1)) * scale / dispersion)
+    Tb = np.sum(z * z, axis=1) / (np.maximum(cnt, 1) * (1.0 + cnt / np.maximum(bcnt, 1)))
+    if frozen is None and adaptive:
+        # Vibration-aware: the window mean's own variance over the baseline, per dof (1 for white
+        # parity; coloured, motion-correlated parity averages out less than σ²/L).
+        live = (cnt > 0) & (bcnt >= min_baseline_n)
+        Q, C = np.cumsum(np.where(live, Tb, 0.0)), np.cumsum(live.astype(float))
+        mean = (pick(Q, e) - pick(Q, s)) / np.maximum(pick(C, e) - pick(C, s), 1.0)
+        Tb /= np.maximum(mean / parity.shape[1], 1.0)
+    else:
+        Tb /= scale / dispersion
     Tb /= bias_dispersion
     hb = np.where(np.isfinite(h) | (bcnt >= min_baseline_n) & (cnt > 0), thresholds.bias, np.nan)
-    return Statistic(T, h, z, cnt, b, scale, Tb, hb)
+    out = Statistic(T, h, z, cnt, b, scale, Tb, hb)
+    if np.isfinite(thresholds.variance):
+        # Per channel c: Σ_window (u_cᵀ(p − b))², scaled to a full window, divided by its own mean
+        # over the trailing baseline where that exceeds the healthy L (vibration, as for Tb).
+        U = model.directions()
+        P, bu = parity @ U, b @ U
+        S1u, S2u = _windowed(P, L), _windowed(P * P, L)
+        Tvc = (S2u - 2 * bu * S1u + cnt[:, None] * bu * bu) * (L / np.maximum(cnt, 1))[:, None]
+        Tvc /= 1.0 + 1.0 / np.maximum(bcnt, 1)[:, None]
+        if frozen is None and adaptive:
+            live = ((cnt > 0) & (bcnt >= min_baseline_n)).astype(float)
+            Q, C = np.cumsum(Tvc * live[:, None], axis=0), np.cumsum(live)
+            mean = (pick(Q, e) - pick(Q, s)) / np.maximum(pick(C, e) - pick(C, s), 1.0)[:, None]
+            Tvc = Tvc / np.maximum(mean / L, 1.0)
+        out.Tvc, out.Tv = Tvc, Tvc.max(axis=1)
+        out.hv = np.where(np.isfinite(hb), thresholds.variance, np.nan)
+    return out
 
 
-def bias_dispersion_factor(Tb: np.ndarray, dof: int) -> float:
-    """The window-mean statistic's 90th percentile over χ²(dof)'s (≥ 1): its robust scale.
+def bias_dispersion_factor(Tb: np.ndarray, dof: int, quantile: float = 0.5) -> float:
+    """The window-mean statistic's ``quantile`` over χ²(dof)'s (≥ 1): its robust scale on this record.
 
-    1 for white parity; larger where the parity holds motion-correlated structure. The 90th
-    percentile, not the median: that structure is intermittent (turns, bumps), and a fault
-    disturbs fewer than a tenth of the epochs of any record long enough to judge.
+    1 for white parity; larger where the parity holds vibration and motion-correlated structure
+    (the window mean of coloured parity varies more than σ²/L). The median: a fault disturbs far
+    fewer than half the epochs of a record (the baseline absorbs a step within ``baseline_s``).
     """
     Tb = Tb[np.isfinite(Tb)]
     if Tb.size < 100:
         return 1.0
-    return float(max(1.0, np.quantile(Tb, 0.9) / (2 * special.gammaincinv(dof / 2, 0.9))))
+    ref = 2 * special.gammaincinv(dof / 2, quantile)
+    return float(max(1.0, np.quantile(Tb, quantile) / ref))
 
 
 def dispersion_factor(T: np.ndarray, dof: int) -> float:
@@ -521,7 +669,7 @@ class FdirEvent:
     statistic: float
     threshold: float
     isolation: str = "glr"  # "glr" (confirmed), "leave-one-out", "unconfirmed", "not isolable"
-    test: str = "chi2"  # which statistic fired: "chi2" (window χ²) or "bias" (window mean)
+    test: str = "chi2"  # which statistic fired: "chi2" (window χ²), "bias" (window mean), "variance"
     glr_scores: dict[str, float] = field(default_factory=dict)
     loo_ratio: dict[str, float] = field(default_factory=dict)  # leave-one-out T / threshold
     epoch: int = -1
@@ -533,16 +681,19 @@ class FdirEvent:
 @dataclass
 class SensorTrace:
     """The statistics actually monitored for one sensor, per epoch (NaN where no decision):
-    T, h the window χ² and its threshold, Tb, hb the window-mean test and its threshold."""
+    T, h the window χ² and its threshold, Tb, hb the window-mean test and its threshold, Tv, hv the
+    per-channel variance test and its threshold (NaN throughout unless ``tests`` is ``variance``)."""
 
     T: np.ndarray
     h: np.ndarray
     Tb: np.ndarray
     hb: np.ndarray
+    Tv: np.ndarray
+    hv: np.ndarray
 
     @classmethod
     def empty(cls, m: int) -> SensorTrace:
-        return cls(*(np.full(m, np.nan) for _ in range(4)))
+        return cls(*(np.full(m, np.nan) for _ in range(6)))
 
     def fill(self, lo: int, hi: int, st: Statistic, off: int) -> None:
         self.T[lo:hi], self.h[lo:hi], self.Tb[lo:hi], self.hb[lo:hi] = (
@@ -551,14 +702,16 @@ class SensorTrace:
             st.Tb[off:],
             st.hb[off:],
         )
+        if st.Tv is not None:
+            self.Tv[lo:hi], self.hv[lo:hi] = st.Tv[off:], st.hv[off:]
 
     def blank(self, k: int) -> None:
-        for a in (self.T, self.h, self.Tb, self.hb):
+        for a in (self.T, self.h, self.Tb, self.hb, self.Tv, self.hv):
             a[k:] = np.nan
 
     def ratio(self) -> np.ndarray:
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.fmax(self.T / self.h, self.Tb / self.hb)
+            return np.fmax(np.fmax(self.T / self.h, self.Tb / self.hb), self.Tv / self.hv)
 
 
 @dataclass
@@ -617,7 +770,13 @@ class _Monitor:
                     self._models[key] = None
                 else:
                     th = Thresholds.make(
-                        self.config.far_per_hour, self.rate, self.window, model.dof, self.config.tests
+                        self.config.far_per_hour,
+                        self.rate,
+                        self.window,
+                        model.dof,
+                        self.config.tests,
+                        self.config.persistence,
+                        model,
                     )
                     self._models[key] = (model, th)
         return self._models[key]
@@ -758,6 +917,28 @@ def run_fdir(
     )
 
 
+def _single_look_ratio(
+    st: Statistic, model: ParityModel, window: int, config: FdirConfig, rate: float
+) -> float:
+    """The last epoch's statistic over its *single-look* threshold (> 1: inconsistent).
+
+    Leave-one-out asks whether the remaining IMUs agree at one epoch, not whether they would
+    latch: the persistent thresholds are set for k of n epochs and a healthy array exceeds them
+    at a single epoch a few percent of the time. Here each test's threshold is its χ² quantile
+    at the target's per-epoch probability (the variance test's over its channels).
+    """
+    far = config.far_per_hour / (2 if config.tests in ("both", "variance") else 1)
+    q = far / (3600.0 * rate)
+    d = model.dof
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = float(st.Tb[-1] / (2 * special.gammainccinv(d / 2, q))) if config.tests != "chi2" else np.nan
+        if config.tests in ("chi2", "both"):
+            r = float(np.fmax(r, st.T[-1] / (2 * special.gammainccinv(window * d / 2, q))))
+        if st.Tv is not None:
+            r = float(np.fmax(r, st.Tv[-1] / (2 * special.gammainccinv(window / 2, q / model.B.shape[1]))))
+    return r
+
+
 def _isolate(
     mon: _Monitor,
     sensor: str,
@@ -775,8 +956,13 @@ def _isolate(
     T, h, test = float(st.T[local]), float(st.h[local]), "chi2"
     if not st.T[local] > st.h[local]:
         T, h, test = float(st.Tb[local]), float(st.hb[local]), "bias"
-    glr = np.einsum("ide,e->id", model.proj, z)
-    scores = np.sum(glr**2, axis=1) / cnt
+    if st.Tv is not None and not st.Tb[local] > st.hb[local] and st.Tv[local] > st.hv[local]:
+        T, h, test = float(st.Tv[local]), float(st.hv[local]), "variance"
+    if test == "variance":  # the channel whose variance rose most names the IMU
+        scores = st.Tvc[local].reshape(-1, 3).max(axis=1) / max(st.hv[local], 1e-300)
+    else:
+        glr = np.einsum("ide,e->id", model.proj, z)
+        scores = np.sum(glr**2, axis=1) / cnt
     names = model.names
     ev = FdirEvent(
         0,
@@ -804,7 +990,7 @@ def _isolate(
         a = max(0, k + 1 - mon.window - Bn)
         p, ok = _parity(m2, mon.array, sub, stacks, a, k + 1, members["gyro"])
         s2 = mon.statistic(sensor, m2, th2, p, ok, Bn, min(Bmin, k + 1 - a - mon.window))
-        r = s2.ratio()[-1]
+        r = _single_look_ratio(s2, m2, mon.window, mon.config, mon.rate)
         if np.isfinite(r):
             ratios[j] = r
     ev.loo_ratio = {n: (float(r) if np.isfinite(r) else None) for n, r in zip(names, ratios, strict=True)}
@@ -849,6 +1035,53 @@ def refuse(array: ImuArray, stacks: Stacks, gyro_members: np.ndarray, accel_memb
     return omega, accel
 
 
+def continuous_refuse(
+    array: ImuArray,
+    stacks: Stacks,
+    result: FdirResult,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    gap: int,
+    span: int,
+) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """The output re-fused from each member change on, offset to continue the output before it.
+
+    Every IMU carries its own bias, so the mean over fewer IMUs has a different one: dropping a
+    gyro of the rig moves the fused rate by (mean of the others' biases − mean of all), a step a
+    filter that has estimated the fused bias cannot follow (its bias random walk is slow). The
+    offset is the mean difference between the new member set's fusion and the output in force over
+    the ``span`` epochs that end ``gap`` epochs before the change (window + persistence: before the
+    fault could show), where every member was healthy. gyro, accel: (m, 3) the output before FDIR
+    (virtual frame, rad/s, m/s²). Returns the new output (NaN where the members cannot fuse) and,
+    per change, the (gyro, accel) offsets removed.
+    """
+    m = stacks.valid.shape[0]
+    out_g, out_a = np.array(gyro, dtype=float), np.array(accel, dtype=float)
+    starts = sorted({e.epoch for e in result.events})
+    offsets = []
+    for j, k in enumerate(starts):
+        end = starts[j + 1] if j + 1 < len(starts) else m
+        e = max(0, k - gap)
+        a = max(0, e - span)
+        gm = np.broadcast_to(result.members["gyro"][k], (end - a, stacks.valid.shape[1]))
+        am = np.broadcast_to(result.members["accel"][k], gm.shape)
+        sub = Stacks(
+            stacks.t_ns[a:end],
+            stacks.gyro[a:end],
+            stacks.accel[a:end],
+            stacks.valid[a:end],
+            stacks.var_factor,
+        )
+        w, acc = refuse(array, sub, gm, am)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN history: no offset
+            og = np.nan_to_num(np.nanmean(w[: e - a] - out_g[a:e], axis=0)) if e > a else np.zeros(3)
+            oa = np.nan_to_num(np.nanmean(acc[: e - a] - out_a[a:e], axis=0)) if e > a else np.zeros(3)
+        out_g[k:end], out_a[k:end] = w[k - a :] - og, acc[k - a :] - oa
+        offsets.append((og, oa))
+    return out_g, out_a, offsets
+
+
 @dataclass
 class Segment:
     """One stretch of the record fused from a fixed member set; gains: virtual σ per unit IMU σ (3,);
@@ -861,10 +1094,16 @@ class Segment:
     gain_accel: list[float]
     virtual_gyro_sigma: list[float]
     virtual_accel_sigma: list[float]
+    gyro_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # rad/s removed
+    accel_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # m/s² removed
 
 
-def segments(array: ImuArray, result: FdirResult, t_ns: np.ndarray) -> list[Segment]:
-    """The member sets in force over the record (one per event, the first from the start)."""
+def segments(
+    array: ImuArray, result: FdirResult, t_ns: np.ndarray, sigma_scale: float = 1.0
+) -> list[Segment]:
+    """The member sets in force over the record (one per event, the first from the start).
+
+    sigma_scale: factor from the whitening σ to the noise σ (1 / the residual margin)."""
     starts = [0] + sorted({e.epoch for e in result.events})
     out = []
     for k in starts:
@@ -872,8 +1111,8 @@ def segments(array: ImuArray, result: FdirResult, t_ns: np.ndarray) -> list[Segm
         sg, sa = array.subset(gm), array.subset(am)
         try:
             gg, ga = sg.gains()["gyro"], sa.gains()["accel"]
-            vg = np.sqrt(np.diag(sg.covariance(result.sigma["gyro"][gm], "gyro")))
-            va = np.sqrt(np.diag(sa.covariance(result.sigma["accel"][am], "accel")))
+            vg = np.sqrt(np.diag(sg.covariance(result.sigma["gyro"][gm] * sigma_scale, "gyro")))
+            va = np.sqrt(np.diag(sa.covariance(result.sigma["accel"][am] * sigma_scale, "accel")))
         except VimuError:
             gg = ga = vg = va = np.full(3, np.nan)
         out.append(
@@ -939,11 +1178,13 @@ class FdirFusion:
     stacks: Stacks
     segments: list[Segment]
     noise_source: str
+    margin: float = 1.0  # factor on the whitening σ of the residual estimate (1: calibration)
 
     def summary(self) -> dict:
         r = self.fdir
         return {
             "noise_source": self.noise_source,
+            "residual_margin": self.margin,
             "rate_hz": r.rate_hz,
             "window_epochs": r.window,
             "dof": r.dof,
@@ -1012,21 +1253,28 @@ def fdir_fusion(
     gaps = [fusion_config.max_gap_periods * nominal_period_ns(streams[n].t_ns) for n in s.names]
     stacks = aligned_stacks(streams, calibs, s.names, result.samples.t_ns, gaps, biases)
     sg, sa = member_sigmas(s, calibs, noise)
-    fd = run_fdir(result.array, stacks, sg, sa, config)
+    cfg = config or FdirConfig()
+    margin = cfg.residual_margin if noise == "residual" else 1.0
+    fd = run_fdir(result.array, stacks, sg * margin, sa * margin, cfg)
+    segs = segments(result.array, fd, stacks.t_ns, 1.0 / margin)
     if fd.events:
-        k = min(e.epoch for e in fd.events)
-        sub = Stacks(stacks.t_ns[k:], stacks.gyro[k:], stacks.accel[k:], stacks.valid[k:], stacks.var_factor)
-        omega, accel = refuse(result.array, sub, fd.members["gyro"][k:], fd.members["accel"][k:])
-        keep = np.isfinite(omega).all(axis=1) & np.isfinite(accel).all(axis=1)
+        rate = stacks.rate_hz
+        gap = int(round(cfg.window_s * rate)) + cfg.persistence[1]
+        span = max(1, int(round(cfg.baseline_s * rate)))
         smp = result.samples
+        omega, accel, offsets = continuous_refuse(result.array, stacks, fd, smp.gyro, smp.accel, gap, span)
+        for seg, (og, oa) in zip(segs[1:], offsets, strict=True):
+            seg.gyro_offset, seg.accel_offset = og.tolist(), oa.tolist()
+        k = min(e.epoch for e in fd.events)
+        keep = np.isfinite(omega[k:]).all(axis=1) & np.isfinite(accel[k:]).all(axis=1)
         t = np.concatenate([smp.t_ns[:k], smp.t_ns[k:][keep]])
-        g = np.concatenate([smp.gyro[:k], omega[keep]])
-        a = np.concatenate([smp.accel[:k], accel[keep]])
+        g = np.concatenate([smp.gyro[:k], omega[k:][keep]])
+        a = np.concatenate([smp.accel[:k], accel[k:][keep]])
         result.samples = ImuSamples(t, g, a, frame=smp.frame, name=smp.name)
         if result.alpha is not None:
             result.alpha = np.concatenate([result.alpha[:k], np.full((int(keep.sum()), 3), np.nan)])
         result.n_used = np.concatenate([result.n_used[:k], result.n_used[k:][keep]])
-    return FdirFusion(result, fd, stacks, segments(result.array, fd, stacks.t_ns), noise)
+    return FdirFusion(result, fd, stacks, segs, noise, margin)
 
 
 def glr_scores(
@@ -1068,7 +1316,9 @@ def detectability(
         except VimuError as err:
             out[sensor] = {"dof": 0, "note": err.message}
             continue
-        th = Thresholds.make(config.far_per_hour, rate_hz, L, model.dof, config.tests)
+        th = Thresholds.make(
+            config.far_per_hour, rate_hz, L, model.dof, config.tests, config.persistence, model
+        )
         test = "chi2" if config.tests == "chi2" else "bias"
         out[sensor] = {
             "dof": model.dof,

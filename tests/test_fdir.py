@@ -75,6 +75,23 @@ def test_upcrossing_threshold_matches_simulated_moving_sums():
     assert rate == pytest.approx(2e-3, rel=0.08)
 
 
+def test_persistent_threshold_sets_the_latch_rate():
+    """k-of-n latches of the window-mean test on independent white parity start at the target rate."""
+    rng = np.random.default_rng(3)
+    L, d, k, n, per_epoch = 5, 3, 3, 5, 5e-4
+    h = fdir.persistent_threshold(3600 * 105 * per_epoch, 105, L, d, (k, n), "bias")
+    p = rng.standard_normal((400_000, d))
+    S = np.cumsum(p, axis=0)
+    Tb = np.sum((S[L:] - S[:-L]) ** 2, axis=1) / L
+    latched = fdir._windowed((Tb > h).astype(np.int64), n)[n:] >= k
+    rate = np.mean(latched[1:] & ~latched[:-1])
+    assert rate == pytest.approx(per_epoch, rel=0.15)
+    # Without persistence the overlapping windows cross far more often than once per window.
+    h1 = fdir.persistent_threshold(3600 * 105 * per_epoch, 105, L, d, (1, 1), "bias")
+    assert np.mean((Tb[1:] > h1) & (Tb[:-1] <= h1)) == pytest.approx(per_epoch, rel=0.15)
+    assert h1 > h
+
+
 def test_bias_step_detected_isolated_and_refused_without_it():
     array = _magpie()
     rng = np.random.default_rng(2)
@@ -100,6 +117,51 @@ def test_bias_step_detected_isolated_and_refused_without_it():
         (full[after] - w[after]).mean(axis=0), array.maps().gyro[:, 5] * bias, atol=2e-5
     )
     np.testing.assert_allclose((omega[after] - w[after]).mean(axis=0), 0.0, atol=2e-5)
+
+
+def test_refusion_keeps_the_output_bias_continuous_across_an_exclusion():
+    # Every IMU has its own gyro bias (0.01 rad/s): the mean over four differs from that over five.
+    array = _magpie()
+    rng = np.random.default_rng(5)
+    sg, sa = np.full((5, 3), 5e-4), np.full((5, 3), 6e-3)
+    st, w = _stacks(array, sg, sa, int(25 * RATE), rng)
+    k0 = int(15 * RATE)
+    st.gyro[k0:, 1, 2] += 0.05
+    res = fdir.run_fdir(array, st, sg, sa)
+    (e,) = [e for e in res.events if e.kind == "fault"]
+    full, accel = fdir.refuse(array, st, np.ones_like(res.members["gyro"]), res.members["accel"])
+    plain, _ = fdir.refuse(array, st, res.members["gyro"], res.members["accel"])
+    out, _, ((og, oa),) = fdir.continuous_refuse(array, st, res, full, accel, 11 + 20, int(10 * RATE))
+    before, after = slice(k0 - int(5 * RATE), k0), slice(e.epoch, None)
+    bias_before = (full[before] - w[before]).mean(axis=0)
+    step = (plain[after] - w[after]).mean(axis=0) - bias_before
+    assert np.linalg.norm(step) > 1e-3  # what the plain re-fusion hands a filter at the exclusion
+    np.testing.assert_allclose((out[after] - w[after]).mean(axis=0), bias_before, atol=2e-4)
+    np.testing.assert_allclose(og, step, atol=2e-4)
+    np.testing.assert_allclose(out[: e.epoch], full[: e.epoch])
+    assert np.allclose(oa, 0.0, atol=1e-3)
+
+
+def test_variance_test_catches_a_noise_burst_before_the_window_mean(monkeypatch):
+    # Shorter latch-rate simulations keep this fast; the curves are cached, so clear them around it.
+    monkeypatch.setattr(fdir, "LATCH_SIM_EPOCHS", 1 << 20)
+    fdir.latch_rate_curve.cache_clear()
+    array = _magpie()
+    rng = np.random.default_rng(7)
+    sg, sa = np.full((5, 3), 5e-4), np.full((5, 3), 6e-3)
+    st, _ = _stacks(array, sg, sa, int(25 * RATE), rng)
+    k0 = int(15 * RATE)
+    st.gyro[k0:, 2, 0] += rng.standard_normal(st.gyro.shape[0] - k0) * 3 * 5e-4  # σ × √10 on imu3 gx
+    try:
+        plain = fdir.run_fdir(array, st, sg, sa, sensors=("gyro",))
+        var = fdir.run_fdir(array, st, sg, sa, fdir.FdirConfig(tests="variance"), sensors=("gyro",))
+    finally:
+        fdir.latch_rate_curve.cache_clear()
+    # The window mean sees the burst only by chance, late (its variance rises too): not in 0.5 s.
+    assert all((p.epoch - k0) / RATE > 0.5 for p in plain.events)
+    (e,) = var.events
+    assert (e.imu, e.sensor, e.test) == ("imu3", "gyro", "variance")
+    assert 0 < (e.epoch - k0) / RATE <= 0.5
 
 
 def test_geometry_limits_isolation():
