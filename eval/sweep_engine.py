@@ -24,6 +24,7 @@ import logging
 import os
 import shutil
 import subprocess
+import textwrap
 import time
 import uuid
 import warnings
@@ -319,7 +320,9 @@ def run_sweep(
             write_index(plan, out, records)
             bar.update(1)
             if rec["status"] != "done":
-                bar.write(f"failed: {rec['label']} ({run_id}): {rec.get('error', '')}")
+                # One terminal line; the sweep's summary on stderr and sweep.json have it whole.
+                line = f"failed: {run_id} {rec.get('error', '')} ({rec['label']})"
+                bar.write(textwrap.shorten(line, 100, placeholder="…)"))
         bar.close()
     finally:
         client.close()

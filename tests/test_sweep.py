@@ -199,6 +199,12 @@ def test_dying_run_is_recorded_failed_and_the_rest_finish(tmp_path):
         timeout=1200,
     )
     assert res.returncode == 1
+    # The summary table fits a terminal (median and std are in summary.csv).
+    assert "ATE mean [m] (95% CI)" in res.stdout and "ATE std" not in res.stdout
+    table = [
+        line for line in res.stdout.splitlines() if not line.startswith(("report:", "summary:", "index:"))
+    ]
+    assert max(len(line) for line in table) <= 100, res.stdout
     assert "1 of 3 runs failed" in res.stderr and "crash" in res.stderr and "exit code 139" in res.stderr
     runs = {r["label"]: r for r in _index(out)["runs"]}
     crashed = next(r for label, r in runs.items() if "crash" in label)

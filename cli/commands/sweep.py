@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from vimu.core.errors import VimuError
+from vimu.terminal import WIDTH, add_wide
 
 #: The child process a worker starts for one run (the run folder is appended): this module run
 #: as a script, which imports only what one run needs (not every command's dependencies).
@@ -46,6 +47,7 @@ def register(subparsers) -> None:
         "--dry-run", action="store_true", help="list the runs and which are already done; run nothing"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_wide(p)
     p.set_defaults(run=run)
 
 
@@ -104,8 +106,14 @@ def run(args: argparse.Namespace) -> int:
     summary = summarize(json.loads((out / INDEX_FILE).read_text()), out)
     files = write_summary(summary, out, command)
     header, rows = table(summary)
-    print(text_table(header[:8], [r[:8] for r in rows]))
-    print(f"report: {files.report_html}  (summary: {files.summary_csv}, index: {out / INDEX_FILE})")
+    if not args.wide:  # median and std stay in summary.csv: a terminal shows mean, CI and % of path
+        keep = [k for k, h in enumerate(header[:8]) if h not in ("ATE median [m]", "ATE std [m]")]
+        header, rows = [header[k] for k in keep], [[r[k] for k in keep] for r in rows]
+    print(text_table(header, rows, max_width=None if args.wide else WIDTH))
+    # Paths on lines of their own: a long folder name must not widen the table's lines.
+    print(f"report: {files.report_html}")
+    print(f"summary: {files.summary_csv}")
+    print(f"index: {out / INDEX_FILE}")
     if outcome.failed:
         print(f"vimu sweep: {len(outcome.failed)} of {len(p.runs)} runs failed:", file=sys.stderr)
         for run_id in outcome.failed:
