@@ -23,6 +23,8 @@ def add_wide(parser) -> None:
 
 
 _PARENTHETICAL = re.compile(r"\s*\([^()]*\)")
+# "warning: /a/b/run/trajectory.tum: ..." -> the path's last two parts ("run/trajectory.tum").
+_LEADING_PATH = re.compile(r"^(?P<prefix>(?:warning: )?)[^\s:]*/(?P<name>[^\s:/]+/[^\s:/]+): ")
 
 
 def short(text: str, width: int = WIDTH, pointer: str = "") -> str:
@@ -30,6 +32,10 @@ def short(text: str, width: int = WIDTH, pointer: str = "") -> str:
     details go first (the last one first), then the end; a cut line ends with ``…`` and then
     ``pointer`` (where the full text is)."""
     text = " ".join(text.split())
+    if len(text) <= width:
+        return text
+    # A leading file path gives way to its name first: what is wrong with it matters more.
+    text = _LEADING_PATH.sub(lambda m: f"{m['prefix']}…/{m['name']}: ", text, count=1)
     if len(text) <= width:
         return text
     tail = f"… {pointer}" if pointer else "…"

@@ -444,7 +444,7 @@ def test_to_evo_keeps_stamps_and_quaternion_order():
     np.testing.assert_allclose(ours.poses_se3[1][:3, 3], [4.0, 5.0, 6.0])
 
 
-def test_duplicate_ground_truth_rows_are_dropped_and_reported(drift_pair, tmp_path):
+def test_duplicate_ground_truth_rows_are_dropped_and_reported(drift_pair, tmp_path, capsys):
     gt_path, run = drift_pair
     lines = gt_path.read_text().splitlines()
     dup = tmp_path / "gt_dup.tum"
@@ -452,8 +452,8 @@ def test_duplicate_ground_truth_rows_are_dropped_and_reported(drift_pair, tmp_pa
     dup.write_text(
         "\n".join(row for k, line in enumerate(lines) for row in [line] * (1 + (k in twice))) + "\n"
     )
-    with pytest.warns(UserWarning, match="duplicate rows dropped: 3"):
-        assert _run_vimu_eval(["--gt", str(dup), str(run), "--out", str(tmp_path / "r"), "--delta", "5"]) == 0
+    assert _run_vimu_eval(["--gt", str(dup), str(run), "--out", str(tmp_path / "r"), "--delta", "5"]) == 0
+    assert "duplicate rows dropped: 3" in capsys.readouterr().err
     summary = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert summary["ground_truth_repairs"] == {"duplicate_rows_dropped": 3}
     assert summary["configurations"][0]["n_gt"] == len(T_GT)

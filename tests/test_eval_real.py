@@ -60,7 +60,9 @@ def _vimu_eval(argv: list[str]) -> dict:
         ("euroc", "mav0/state_groundtruth_estimate0/groundtruth_tum.txt", 1, "sim3", ["-a", "-s"], 1.0),
     ],
 )
-def test_real_ground_truth_matchesevo(request, tmp_path, dataset, gt_rel, every, align, evo_flags, delta):
+def test_real_ground_truth_matchesevo(
+    request, tmp_path, capsys, dataset, gt_rel, every, align, evo_flags, delta
+):
     root = request.getfixturevalue(f"{dataset}_dir")
     gt_path = root / gt_rel
     run = _perturbed_copy(gt_path, tmp_path / f"{dataset}_run", every=every, seed=5)
@@ -71,11 +73,12 @@ def test_real_ground_truth_matchesevo(request, tmp_path, dataset, gt_rel, every,
         "ape": evo("evo_ape", pair, tmp_path / "ape.zip"),
         "rpe": evo("evo_rpe", [*pair, *rpe_flags], tmp_path / "rpe.zip"),
     }
-    with _tango_repairs(gt_path):
-        summary = _vimu_eval(
-            ["--gt", str(gt_path), str(run), "--out", str(tmp_path / "report"), "--align", align,
-             "--delta", f"{delta:g}"]
-        )  # fmt: skip
+    summary = _vimu_eval(
+        ["--gt", str(gt_path), str(run), "--out", str(tmp_path / "report"), "--align", align,
+         "--delta", f"{delta:g}"]
+    )  # fmt: skip
+    # `vimu eval` prints the reader's repairs as one-line warnings on stderr.
+    assert ("duplicate rows dropped" in capsys.readouterr().err) == ("magpie" in str(gt_path))
     ours = summary["configurations"][0]
     for key, proc in procs.items():
         log, _ = proc.communicate(timeout=120)
