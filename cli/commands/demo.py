@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
 
     print("[3/3] evaluating against the ground truth")
     gt = data / "mav0" / "state_groundtruth_estimate0" / "groundtruth_tum.txt"
-    report = evaluate_runs(str(gt), [str(d) for d in run_dirs], str(out / "report"))
+    report = evaluate_runs(str(gt), [str(d) for d in run_dirs], str(out / "report"), progress=progress)
     print(report.table)
     print(f"report: {report.files.report_html}  (metrics: {report.files.metrics_json})")
     print(f"re-run one configuration: vimu run {out / 'configs' / 'virtual.yaml'} --out RUN_DIR")
