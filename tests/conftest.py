@@ -3,6 +3,7 @@ so a missing folder fails the run instead of skipping it; elsewhere those tests 
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -92,3 +93,18 @@ def artifacts(request) -> Path:
     path = root / request.node.name.replace("/", "_")
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def assert_page_self_contained(driver) -> None:
+    """The page logged no console error, and every request it made stayed in the file
+    (``file:``/``data:``); the performance log must have recorded requests at all."""
+    errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+    assert not errors, errors
+    urls = []
+    for entry in driver.get_log("performance"):
+        msg = json.loads(entry["message"])["message"]
+        if msg["method"] == "Network.requestWillBeSent":
+            urls.append(msg["params"]["request"]["url"])
+    assert urls, "no request recorded: the performance log is not working"
+    leaving = [u for u in urls if not u.startswith(("file://", "data:"))]
+    assert not leaving, leaving

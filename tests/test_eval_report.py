@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import assert_page_self_contained
 from test_eval import T0, T_GT, T_VIO, drifting_estimate, ground_robot, write_tum
 from test_eval_explain import run_folder
 
@@ -98,14 +99,5 @@ def test_report_in_a_real_browser(report, browser, artifacts):
         assert max(widest) <= 0, widest
         assert browser.find_element("tag name", "h1").text == "Trajectory evaluation"
         browser.save_screenshot(str(artifacts / f"report-{width}.png"))
-    errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
-    assert not errors, errors
-    urls = []
-    for entry in browser.get_log("performance"):
-        msg = json.loads(entry["message"])["message"]
-        if msg["method"] == "Network.requestWillBeSent":
-            urls.append(msg["params"]["request"]["url"])
-    assert urls, "no request recorded: the performance log is not working"
-    leaving = [u for u in urls if not u.startswith(("file://", "data:"))]
-    assert not leaving, leaving
+    assert_page_self_contained(browser)
     assert (artifacts / "report-800.png").stat().st_size > 10_000

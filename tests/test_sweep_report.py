@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_page_self_contained
 
 from vimu.eval.aggregate import summarize, write_summary
 
@@ -133,13 +134,4 @@ def test_sweep_report_in_a_real_browser(tmp_path, browser):
         assert driver.find_element("tag name", "h1").text == "Sweep: report-test"
         assert "killed by SIGSEGV" in driver.page_source
         driver.save_screenshot(str(artifacts / f"report-{width}.png"))
-    errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
-    assert not errors, errors
-    urls = []
-    for entry in driver.get_log("performance"):
-        msg = json.loads(entry["message"])["message"]
-        if msg["method"] == "Network.requestWillBeSent":
-            urls.append(msg["params"]["request"]["url"])
-    assert urls, "no request recorded: the performance log is not working"
-    leaving = [u for u in urls if not u.startswith(("file://", "data:"))]
-    assert not leaving, leaving
+    assert_page_self_contained(driver)
