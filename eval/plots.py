@@ -117,24 +117,30 @@ def plot_error_over_time(evaluations: Sequence[Evaluation], path: str | PathLike
         else:
             withheld.append(ev.metrics.label)
     if withheld:
-        ax_r.text(
-            0.5,
-            0.5,
+        _centered_note(
+            ax_r,
             f"rotation not comparable for {', '.join(withheld)}:\n"
             "the frames differ (see the table's footnote)",
-            ha="center",
-            va="center",
-            transform=ax_r.transAxes,
             fontsize=9,
         )
     ax_t.set_ylabel("APE translation [m]")
     ax_r.set_ylabel("APE rotation [deg]")
     ax_r.set_xlabel("time since ground-truth start [s]")
     ax_t.set_title("Absolute pose error over time")
+    return _finish_error_pair(fig, ax_t, ax_r, len(evaluations), path)
+
+
+def _centered_note(ax, text: str, *, fontsize: float) -> None:
+    """``text`` in the middle of ``ax``: why a panel has no (or not all) data."""
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=fontsize)
+
+
+def _finish_error_pair(fig, ax_t, ax_r, n_configs: int, path: str | PathLike) -> Path:
+    """Grid, zero-based y axes and the legend below, for a translation/rotation pair of panels."""
     for ax in (ax_t, ax_r):
         ax.grid(True, alpha=0.3)
         ax.set_ylim(bottom=0.0)
-    _legend_below(fig, ax_t, len(evaluations))
+    _legend_below(fig, ax_t, n_configs)
     return _save(fig, path)
 
 
@@ -281,24 +287,12 @@ def plot_segments(evaluations: Sequence[Evaluation], path: str | PathLike) -> Pa
             ax.plot(lengths, mean, "o-", color=color, ms=4, label=label)
     if not any_data:
         reasons = {ev.metrics.pct_note or ev.metrics.frames.get("note", "") for ev in evaluations} - {""}
-        ax_t.text(
-            0.5,
-            0.5,
-            "no segment errors:\n" + "\n".join(r[:90] for r in reasons),
-            ha="center",
-            va="center",
-            transform=ax_t.transAxes,
-            fontsize=8,
-        )
+        _centered_note(ax_t, "no segment errors:\n" + "\n".join(r[:90] for r in reasons), fontsize=8)
     ax_t.set_ylabel("translation error [%]")
     ax_r.set_ylabel("rotation error [deg/100 m]")
     ax_r.set_xlabel("segment length [m] (10–50 % of the matched path)")
     ax_t.set_title("KITTI-style relative error (mean; band: interquartile range)")
-    for ax in (ax_t, ax_r):
-        ax.grid(True, alpha=0.3)
-        ax.set_ylim(bottom=0.0)
-    _legend_below(fig, ax_t, len(evaluations))
-    return _save(fig, path)
+    return _finish_error_pair(fig, ax_t, ax_r, len(evaluations), path)
 
 
 def _save(fig: Figure, path: str | PathLike) -> Path:
