@@ -17,14 +17,13 @@ dead reckoning) → run folder. It sits above ``vimu.vio`` and ``vimu.datasets``
 from __future__ import annotations
 
 import json
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from vimu.core.errors import VimuError
+from vimu.core.errors import VimuError, recorded_warnings
 from vimu.core.sequence import PoseTrajectory, Sequence
 from vimu.core.yamlfile import load_yaml_text
 from vimu.datasets import tum
@@ -186,13 +185,11 @@ def run_configuration(
     The library's warnings of the source and the run (an unobservable axis, poor vision health)
     are recorded, written whole to ``run.json`` and returned in :attr:`Executed.warnings`."""
     seq = seq if seq is not None else load_sequence(config, progress=progress)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("default")
+    with recorded_warnings() as warned:
         source = build_source(seq, config)
         if on_source is not None:
             on_source(source)
         result = execute(seq, source, config, progress=progress)
-    warned = [" ".join(str(w.message).split()) for w in caught]
     return Executed(source, result, write_run(out, config, source, result, warned), warned)
 
 

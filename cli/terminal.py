@@ -64,9 +64,11 @@ def print_warnings(texts: list[str], *, pointer: str = "", wide: bool = False) -
         print(warning_line(text, wide=wide, pointer=pointer), file=sys.stderr)
 
 
-def paragraph(text: str, *, wide: bool = False) -> str:
-    """Prose wrapped at ``WIDTH`` (left as one line with ``wide``)."""
-    return text if wide else textwrap.fill(" ".join(text.split()), WIDTH)
+def paragraph(text: str, *, wide: bool = False, indent: str = "") -> str:
+    """Prose wrapped at ``WIDTH``, continuation lines starting with ``indent`` (left as one
+    line with ``wide``)."""
+    text = " ".join(text.split())
+    return text if wide else textwrap.fill(text, WIDTH, subsequent_indent=indent)
 
 
 def table(headers: list[str], rows: list[list[str]], *, right: tuple[int, ...] = ()) -> str:

@@ -55,7 +55,9 @@ def demo_configs(data: Path, duration_s: float | None = None) -> dict[str, dict]
 
 
 def _announce(source) -> None:
-    print(f"[2/3] VIO with {source.description}; noise: {source.noise_origin}")
+    from vimu.terminal import paragraph
+
+    print(paragraph(f"[2/3] VIO with {source.description}; noise: {source.noise_origin}", indent="      "))
 
 
 def run(args: argparse.Namespace) -> int:

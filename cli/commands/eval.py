@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import warnings
 
 
 def _deltas(text: str) -> list[float]:
@@ -84,13 +83,13 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vimu.core.errors import recorded_warnings
     from vimu.eval.compare import evaluate_runs, terminal_table
     from vimu.runs import read_run, vision_summary
-    from vimu.terminal import print_warnings
+    from vimu.terminal import paragraph, print_warnings
 
     # Each warning's whole text (e.g. why an RPE distance was skipped) is in metrics.json.
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("default")
+    with recorded_warnings() as warned:
         result = evaluate_runs(
             args.gt,
             args.run_dirs,
@@ -103,16 +102,14 @@ def run(args: argparse.Namespace) -> int:
             gt_extrinsic=args.gt_extrinsic,
             progress=not args.no_progress,
         )
-    print_warnings(
-        [" ".join(str(w.message).split()) for w in caught], wide=args.wide, pointer="(see metrics.json)"
-    )
+    print_warnings(warned, wide=args.wide, pointer="(see metrics.json)")
     if args.wide:
         print(terminal_table([e.metrics for e in result.evaluations], args.delta, wide=True))
     else:
         print(result.table)
     for run_dir in args.run_dirs:
         run = read_run(run_dir)
-        print(f"{run.label}: {vision_summary(run)}")
+        print(paragraph(f"{run.label}: {vision_summary(run)}", wide=args.wide, indent="    "))
     # Paths on lines of their own: a long folder name must not widen the table's lines.
     print(f"report: {result.files.report_html}")
     print(f"metrics: {result.files.metrics_json}")
