@@ -3,8 +3,11 @@
 For every folder and IMU source (imu1 alone, the virtual IMU of imu1..imu5): one `vimu run`
 with its defaults over ``--duration`` seconds (before the first ground-truth hole: Tango's
 truth of talbot_ugv_1 has one at 22.2 s, so 20 s from the first keyframe), ATE after SE(3)
-alignment against the folder's ground truth over the same stretch, and the run's vision
-health. Prints one table row per run.
+alignment against the folder's ground truth over the same stretch, the same after Sim(3)
+alignment with its scale (on a ground robot that barely accelerates, monocular VIO's error is
+mostly scale: a scale above 1 means the estimate is too short), and the run's vision health.
+Prints one table row per run. ``--duration 0`` runs each folder whole (every segment that
+``vimu synth --imu-from`` wrote is a folder of its own).
 
     OPENBLAS_NUM_THREADS=1 python bench/vio_real.py /tmp/ugv1 /tmp/ugv2 --duration 20
 """
@@ -26,19 +29,22 @@ SOURCES = {"imu1": {"single": "imu1"}, "virtual": {"virtual": ["imu1", "imu2", "
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", help="vimu synth --imu-from output folders")
-    ap.add_argument("--duration", type=float, default=20.0, help="s of VIO per run (default 20)")
+    ap.add_argument(
+        "--duration", type=float, default=20.0, help="s of VIO per run, 0 for the whole folder (default 20)"
+    )
     ap.add_argument("--start", type=float, default=0.0, help="s skipped at the start (default 0)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="run-config override")
     args = ap.parse_args()
     print(
         "| data | source | keyframes | with visual factors | IMU-only | longest IMU-only [s] | reinit "
-        "| resets | path [m] | ATE [m] | ATE [% path] | status | wall [s] |"
+        "| resets | path [m] | ATE [m] | ATE [% path] | Sim(3) ATE [% path] | scale | status | wall [s] |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for folder in args.folders:
         for name, spec in SOURCES.items():
             raw = {"dataset": {"path": folder, "format": "asl"}, "imu_source": spec}
-            sets = [f"run.duration_s={args.duration}", f"run.start_s={args.start}", *args.set]
+            duration = args.duration if args.duration > 0 else "null"
+            sets = [f"run.duration_s={duration}", f"run.start_s={args.start}", *args.set]
             config = resolve(raw, sets)
             tic = time.perf_counter()
             with warnings.catch_warnings():
@@ -47,15 +53,18 @@ def main() -> None:
                 source = build_source(seq, config)
                 result = execute(seq, source, config, progress=False)
             wall = time.perf_counter() - tic
-            m = evaluate(
-                to_evo(seq.ground_truth), to_evo(result.trajectory), label=name, alignment="se3"
-            ).metrics
+            gt, est = to_evo(seq.ground_truth), to_evo(result.trajectory)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # RPE distances longer than a short segment
+                m = evaluate(gt, est, label=name, alignment="se3").metrics
+                s = evaluate(gt, est, label=name, alignment="sim3").metrics
             v = result.vision
             print(
                 f"| {folder} | {name} | {v.keyframes} | {100 * v.visual_fraction:.0f}% | "
                 f"{100 * v.imu_only_fraction:.0f}% | {v.longest_imu_only_s:.1f} | {v.reinitializations} | "
                 f"{v.smoother_resets} | {m.gt_path_length_m:.1f} | {m.ape_trans_m.rmse:.3f} | "
-                f"{m.ate_rmse_pct_of_path:.2f} | {v.status} | {wall:.0f} |",
+                f"{m.ate_rmse_pct_of_path:.2f} | {s.ate_rmse_pct_of_path:.2f} | {s.align_scale:.3f} | "
+                f"{v.status} | {wall:.0f} |",
                 flush=True,
             )
 
