@@ -415,6 +415,7 @@ def write_asl(
     progress: bool = True,
     link_images: bool = False,
     encoded: Mapping[str, tuple[str, Callable[[int], bytes]]] | None = None,
+    png_params: tuple[int, ...] = (),
 ) -> Path:
     """Write ``sequence`` as an EuRoC/ASL folder ``out_dir/mav0`` (lossless PNG, exact stamps).
 
@@ -423,7 +424,8 @@ def write_asl(
     With ``link_images``, frames that are PNG files already (a folder reader's loader) are
     hard-linked (or copied) instead of decoded and encoded again. ``encoded``: per camera name,
     (file extension, frame index → the file's bytes) for frames that come already encoded
-    (e.g. a camera's JPEGs), written as they are instead of PNG.
+    (e.g. a camera's JPEGs), written as they are instead of PNG. ``png_params``: ``cv2.imwrite``
+    flags of the PNGs written (default: OpenCV's, zlib level 1).
     Returns the ``mav0`` path. Refuses to write into a non-empty ``mav0``.
     """
     mav0 = Path(out_dir) / "mav0"
@@ -445,7 +447,7 @@ def write_asl(
                 _link_or_copy(Path(files[i]), folder / "data" / names[i])
                 continue
             image = cam.image(i)
-            if not cv2.imwrite(str(folder / "data" / names[i]), _to_bgr(image)):
+            if not cv2.imwrite(str(folder / "data" / names[i]), _to_bgr(image), list(png_params)):
                 raise VimuError(
                     f"cannot write frame {i} (shape {image.shape}, {image.dtype})", source=folder / "data"
                 )

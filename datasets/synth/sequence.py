@@ -336,6 +336,11 @@ def synthesize(config: SynthConfig, *, world: World | None = None, progress: boo
     return Synthetic(seq, world, frames, asdict(config), motion)
 
 
+# Rendered frames are stored uncompressed and unfiltered: every VIO run decodes all of them, and
+# a 640×480 frame then decodes in 0.3 ms instead of 3.0 ms CPU (OpenCV's default, zlib level 1)
+# and encodes in 1 ms instead of 7.7, for 308 KB instead of ~180 KB (docs/frontend.md).
+FAST_PNG = (cv2.IMWRITE_PNG_COMPRESSION, 0, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE)
+
 # Draws the floor plan: (png path, world, ground truth, title). Plotting lives in vimu.eval.
 FloorPlan = Callable[[Path, World, PoseTrajectory, str], object]
 
@@ -564,7 +569,7 @@ def write_folder(
     seq = syn.sequence
     syn.frames.count_features = True
     encoded = {"cam0": (".jpg", syn.frames.encoded)} if isinstance(syn.frames, RealSenseFrames) else None
-    write_asl(seq, out, progress=progress, encoded=encoded)
+    write_asl(seq, out, progress=progress, encoded=encoded, png_params=FAST_PNG)
     write_imu_chain(out / "kalibr_imu_chain.yaml", seq.calibrations)
     cam = seq.cameras["cam0"]
     camchain = {"cam0": CamchainEntry("cam0", cam.model, cam.time_offset_s, cam.topic)}
