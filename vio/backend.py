@@ -524,6 +524,16 @@ class VioBackend:
         camera_i = self._camera(pose_i)
         gate_i = 3.0 * self._gate(i, params.max_reproj_px)
         seen = set(track_ids.tolist())
+        # Keyframe k -> (camera pose, its world rotation) or None: once per call, not per track.
+        views: dict[int, tuple[gtsam.Pose3, np.ndarray] | None] = {}
+
+        def view(k: int) -> tuple[gtsam.Pose3, np.ndarray] | None:
+            if k not in views:
+                pose = self._pose(k, i, pose_i)
+                cam = None if pose is None else pose.compose(self.src_P_cam)
+                views[k] = None if cam is None else (cam, cam.rotation().matrix())
+            return views[k]
+
         for tid, z in zip(track_ids.tolist(), uv, strict=True):
             track = self.tracks.setdefault(tid, Track())
             if track.landmark is not None and not self.estimate.exists(L(track.landmark)):
@@ -538,14 +548,14 @@ class VioBackend:
                 added += 1
                 continue
             track.observations.append((i, z))
-            obs = [(k, zk, self._pose(k, i, pose_i)) for k, zk in track.observations]
+            obs = [(k, zk, view(k)) for k, zk in track.observations]
             obs = [o for o in obs if o[2] is not None]
             track.observations = [(k, zk) for k, zk, _ in obs]
             too_few = len(obs) < params.min_track_obs
             if too_few or self._ray_angle_deg(obs[0], obs[-1]) < params.min_parallax_deg:
                 continue
             tri = triangulate(
-                [pose.compose(self.src_P_cam) for _, _, pose in obs],
+                [cam for _, _, (cam, _) in obs],
                 self.K,
                 [zk for _, zk, _ in obs],
                 np.array([self._gate(k, params.max_reproj_px) for k, _, _ in obs]),
@@ -598,17 +608,19 @@ class VioBackend:
         return float(np.linalg.norm(camera.project(point) - z)) < gate
 
     def _ray_angle_deg(
-        self, a: tuple[int, np.ndarray, gtsam.Pose3], b: tuple[int, np.ndarray, gtsam.Pose3]
+        self,
+        a: tuple[int, np.ndarray, tuple[gtsam.Pose3, np.ndarray]],
+        b: tuple[int, np.ndarray, tuple[gtsam.Pose3, np.ndarray]],
     ) -> float:
         """Angle between two observations' rays in world (cheap parallax test before triangulating)."""
         # Called for every unmapped track at every keyframe (~70 times per keyframe on the
         # hallway): K⁻¹ once in ``__init__`` and a plain array, not inv + np.r_ per call (46 + 2×16
         # of ~140 µs per call, docs/frontend.md).
         rays = []
-        for _, z, pose in (a, b):
-            r = pose.compose(self.src_P_cam).rotation().matrix() @ (self._K_inv @ np.array([z[0], z[1], 1.0]))
+        for _, z, (_, R_world_cam) in (a, b):
+            r = R_world_cam @ (self._K_inv @ np.array([z[0], z[1], 1.0]))
             rays.append(r / np.linalg.norm(r))
-        return float(np.degrees(np.arccos(np.clip(rays[0] @ rays[1], -1.0, 1.0))))
+        return float(np.degrees(np.arccos(min(max(float(rays[0] @ rays[1]), -1.0), 1.0))))
 
     def _is_still(self, gyro, accel, gyro_bias, track_ids, uv) -> bool:
         """IMU quiet (mean rate ≈ bias, mean specific force unchanged) and the image static."""
