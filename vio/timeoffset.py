@@ -57,6 +57,14 @@ def frame_rotation(
     return Rotation.from_matrix(R_b_a.T).as_rotvec(), float(np.median(res))
 
 
+def _residual(g: np.ndarray, dt: np.ndarray, theta: np.ndarray) -> tuple[float, np.ndarray]:
+    """Gyro rotations ``g`` (n, 3) rad against the camera's ``theta`` (n, 3) over intervals
+    ``dt`` (n,) s: residual sum of squares and the constant gyro bias (3,) rad/s that
+    minimizes it."""
+    bias = ((g - theta) * dt[:, None]).sum(0) / (dt**2).sum()
+    return float(((g - bias * dt[:, None] - theta) ** 2).sum()), bias
+
+
 @dataclass
 class TimeOffsetEstimator:
     """Online ``td`` (s, ``t_imu = t_cam + td``) from consecutive frames and the gyro.
@@ -127,10 +135,8 @@ class TimeOffsetEstimator:
         self, shift: float, ta: np.ndarray, tb: np.ndarray, theta: np.ndarray
     ) -> tuple[float, np.ndarray]:
         """Residual sum of squares at ``shift`` [s] and the constant gyro bias (3,) solved there."""
-        dt = (tb - ta) * 1e-9
         g = self._gyro_rotation(tb + shift * 1e9) - self._gyro_rotation(ta + shift * 1e9)
-        bias = ((g - theta) * dt[:, None]).sum(0) / (dt**2).sum()
-        return float(((g - bias * dt[:, None] - theta) ** 2).sum()), bias
+        return _residual(g, (tb - ta) * 1e-9, theta)
 
     def imu_rotation(self, ta_ns: np.ndarray, tb_ns: np.ndarray) -> np.ndarray:
         """The gyro's rotation vectors (n, 3) rad in ``src`` between the camera stamps ``ta_ns``
@@ -145,7 +151,12 @@ class TimeOffsetEstimator:
         tb = np.array([b for _, b in self._t], dtype=float)
         theta = np.array(self._theta)
         shifts = np.arange(-self.max_offset_s, self.max_offset_s + 0.5 * self.step_s, self.step_s)
-        cost = np.array([self._fit(s, ta, tb, theta)[0] for s in shifts])
+        # Every shift's gyro rotations in one interpolation (the costly part), then each
+        # shift's fit on its own row, as _fit does it.
+        offsets = (shifts * 1e9)[:, None]
+        g = self._gyro_rotation(tb[None, :] + offsets) - self._gyro_rotation(ta[None, :] + offsets)
+        dt = (tb - ta) * 1e-9
+        cost = np.array([_residual(row, dt, theta)[0] for row in g])
         k = int(np.argmin(cost))
         if k in (0, len(shifts) - 1):  # no minimum inside the range: keep what we had
             return False
