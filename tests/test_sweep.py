@@ -102,24 +102,22 @@ def _done(out: Path) -> set[str]:
 
 
 @pytest.mark.slow
-def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(sweep_file, dask_cluster, tmp_path):
-    sweep = [*VIMU, "sweep", str(sweep_file), "--no-progress"]
+def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(
+    sweep_file, dask_cluster, tmp_path, capsys
+):
+    # In this process, except the sweep that is killed (the runs are child processes either way).
+    sweep = ["sweep", str(sweep_file), "--no-progress"]
     remote = tmp_path / "remote"
-    res = subprocess.run(
-        [*sweep, "--out", str(remote), "--scheduler", dask_cluster],
-        env=ENV,
-        capture_output=True,
-        text=True,
-        timeout=1200,
-    )
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert "12 runs: 0 done, 12 to run" in res.stdout
+    code = main([*sweep, "--out", str(remote), "--scheduler", dask_cluster])
+    out, err = capsys.readouterr()
+    assert code == 0, err[-2000:]
+    assert "12 runs: 0 done, 12 to run" in out
     assert len(_done(remote)) == 12
 
     # The same sweep on the default local cluster, killed (whole process group) midway.
     local = tmp_path / "local"
     proc = subprocess.Popen(
-        [*sweep, "--out", str(local), "--workers", "2"],
+        [*VIMU, *sweep, "--out", str(local), "--workers", "2"],
         env=ENV,
         start_new_session=True,
         stdout=subprocess.DEVNULL,
@@ -134,11 +132,10 @@ def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(sweep_f
     assert 3 <= len(finished) < 12, "the sweep was not killed midway"
     stamps = {r: (local / "runs" / r / "result.json").stat().st_mtime_ns for r in finished}
 
-    res = subprocess.run(
-        [*sweep, "--out", str(local), "--workers", "2"], env=ENV, capture_output=True, text=True, timeout=1200
-    )
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert f"12 runs: {len(finished)} done, {12 - len(finished)} to run" in res.stdout
+    code = main([*sweep, "--out", str(local), "--workers", "2"])
+    out, err = capsys.readouterr()
+    assert code == 0, err[-2000:]
+    assert f"12 runs: {len(finished)} done, {12 - len(finished)} to run" in out
     assert len(_done(local)) == 12
     # Finished runs were not executed again; nothing half-written is left.
     assert {r: (local / "runs" / r / "result.json").stat().st_mtime_ns for r in finished} == stamps
@@ -174,7 +171,7 @@ def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(sweep_f
 
 
 @pytest.mark.slow
-def test_dying_run_is_recorded_failed_and_the_rest_finish(tmp_path):
+def test_dying_run_is_recorded_failed_and_the_rest_finish(tmp_path, capsys):
     """One of three runs exits with 139; a synthetic sequence shared by all is generated once."""
     doc = {
         "name": "crash",
@@ -191,21 +188,13 @@ def test_dying_run_is_recorded_failed_and_the_rest_finish(tmp_path):
     path = tmp_path / "crash.yaml"
     path.write_text(yaml.safe_dump(doc))
     out = tmp_path / "out"
-    res = subprocess.run(
-        [*VIMU, "sweep", str(path), "--out", str(out), "--workers", "2", "--no-progress"],
-        env=ENV,
-        capture_output=True,
-        text=True,
-        timeout=1200,
-    )
-    assert res.returncode == 1
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--no-progress"]) == 1
+    stdout, stderr = capsys.readouterr()
     # The summary table fits a terminal (median and std are in summary.csv).
-    assert "ATE mean [m] (95% CI)" in res.stdout and "ATE std" not in res.stdout
-    table = [
-        line for line in res.stdout.splitlines() if not line.startswith(("report:", "summary:", "index:"))
-    ]
-    assert max(len(line) for line in table) <= 100, res.stdout
-    assert "1 of 3 runs failed" in res.stderr and "crash" in res.stderr and "exit code 139" in res.stderr
+    assert "ATE mean [m] (95% CI)" in stdout and "ATE std" not in stdout
+    table = [line for line in stdout.splitlines() if not line.startswith(("report:", "summary:", "index:"))]
+    assert max(len(line) for line in table) <= 100, stdout
+    assert "1 of 3 runs failed" in stderr and "crash" in stderr and "exit code 139" in stderr
     runs = {r["label"]: r for r in _index(out)["runs"]}
     crashed = next(r for label, r in runs.items() if "crash" in label)
     assert crashed["status"] == "failed" and crashed["returncode"] == 139
