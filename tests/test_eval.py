@@ -297,18 +297,14 @@ def test_vimu_eval_matches_evo_ape_and_rpe(drift_pair, tmp_path):
         ("se3", "evo_rpe", ("rpe", 5.0, "rot_rad"), ["-a", "-r", "angle_rad", "--delta", "5", *rpe_pairs]),
         ("sim3", "evo_rpe", ("rpe", 10.0, "trans_m"), ["-a", "-s", "--delta", "10", *rpe_pairs]),
     ]
-    procs = [
-        evo(tool, [str(gt_path), str(est_path), *flags], tmp_path / f"evo{k}.zip")
-        for k, (_, tool, _, flags) in enumerate(cases)
-    ]
     reports = {}
     for method in ("se3", "sim3"):
         out = tmp_path / method
         assert _run_vimu_eval(["--gt", str(gt_path), str(run), "--out", str(out), "--align", method]) == 0
         reports[method] = json.loads((out / "metrics.json").read_text())["configurations"][0]
-    for k, ((method, tool, key, flags), proc) in enumerate(zip(cases, procs, strict=True)):
-        log, _ = proc.communicate(timeout=120)
-        assert proc.returncode == 0, f"{tool} {flags} failed:\n{log}"
+    for k, (method, tool, key, flags) in enumerate(cases):
+        done = evo(tool, [str(gt_path), str(est_path), *flags], tmp_path / f"evo{k}.zip")
+        assert done.returncode == 0, f"{tool} {flags} failed:\n{done.log}"
         evo_stats = file_interface.load_res_file(tmp_path / f"evo{k}.zip").stats
         ours = reports[method]
         if key[0] == "rpe":

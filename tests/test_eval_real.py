@@ -69,10 +69,6 @@ def test_real_ground_truth_matchesevo(
     est_path = run / "trajectory.tum"
     rpe_flags = ["--delta", f"{delta:g}", "--delta_unit", "m", "--all_pairs", "--pairs_from_reference"]
     pair = [str(gt_path), str(est_path), *evo_flags]
-    procs = {
-        "ape": evo("evo_ape", pair, tmp_path / "ape.zip"),
-        "rpe": evo("evo_rpe", [*pair, *rpe_flags], tmp_path / "rpe.zip"),
-    }
     summary = _vimu_eval(
         ["--gt", str(gt_path), str(run), "--out", str(tmp_path / "report"), "--align", align,
          "--delta", f"{delta:g}"]
@@ -80,9 +76,9 @@ def test_real_ground_truth_matchesevo(
     # `vimu eval` prints the reader's repairs as one-line warnings on stderr.
     assert ("duplicate rows dropped" in capsys.readouterr().err) == ("magpie" in str(gt_path))
     ours = summary["configurations"][0]
-    for key, proc in procs.items():
-        log, _ = proc.communicate(timeout=120)
-        assert proc.returncode == 0, log
+    for key, flags in (("ape", pair), ("rpe", [*pair, *rpe_flags])):
+        done = evo(f"evo_{key}", flags, tmp_path / f"{key}.zip")
+        assert done.returncode == 0, done.log
         evo_stats = file_interface.load_res_file(tmp_path / f"{key}.zip").stats
         mine = ours["ape_trans_m"] if key == "ape" else ours["rpe"][0]["trans_m"]
         for stat in ("rmse", "mean", "median", "std", "min", "max"):
