@@ -33,6 +33,25 @@ def euroc_dir() -> Path:
     return _shared("euroc_v101_micro")
 
 
+def render_frames_once(seq) -> None:
+    """Keep every rendered frame of ``seq``'s cameras, for fixtures whose sequence several VIO
+    runs read: a frame is a pure function of its index (the pixel noise is seeded per frame), so
+    the later runs get the same pixels without rendering them again. Frames are read-only: a
+    consumer that wrote into one would otherwise change the next run's input."""
+    for cam in seq.cameras.values():
+        render, frames = cam.images, {}
+
+        def cached(i: int, render=render, frames=frames):
+            image = frames.get(i)
+            if image is None:
+                image = render(i)
+                image.flags.writeable = False
+                frames[i] = image
+            return image
+
+        cam.images = cached
+
+
 @pytest.fixture(scope="session")
 def hallway_20s():
     """The 20 s rendered hallway (seed 0: 2 s still, 2 s accelerating, then cruising) and its
@@ -45,6 +64,7 @@ def hallway_20s():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the virtual IMU's unobservable-axis notice
         syn = synthesize(SynthConfig(preset="hallway", duration_s=20.0, seed=0))
+        render_frames_once(syn.sequence)
         source = VirtualImu.from_sequence(
             syn.sequence, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration"
         )

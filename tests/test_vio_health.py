@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import render_frames_once
 
 from vimu.datasets.synth.sequence import SynthConfig, synthesize
 from vimu.fusion.array import UnobservableWarning
@@ -44,6 +45,7 @@ def test_status_from_keyframe_records():
 @pytest.fixture(scope="module")
 def hallway():
     seq = synthesize(SynthConfig(preset="hallway", duration_s=24.0, seed=0)).sequence
+    render_frames_once(seq)  # both runs read the same frames
     with pytest.warns(UnobservableWarning):  # a flat array
         source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration")
     return seq, source, resolve({"dataset": {"path": "-"}, "imu_source": {"virtual": ["imu1", "imu2"]}})
