@@ -9,7 +9,38 @@ from pathlib import Path
 
 import pytest
 
+# One thread per test process: the suite runs one process per core (`-n 2` on two cores), and
+# OpenBLAS's and OpenCV's thread pools on top of that only contend (set before numpy or cv2 load;
+# subprocesses inherit it). A value already in the environment wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "OPENCV_FOR_THREADS_NUM"):
+    os.environ.setdefault(_var, "1")
+
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+#: The files that take longest (seconds on two cores, `--durations`), longest first. With
+#: `--dist loadfile --no-loadscope-reorder` each worker takes the next file in collection order,
+#: so the long files start first and the short ones fill in around them, instead of a long file
+#: starting last and running alone. A file not listed keeps its place after these.
+LONGEST_FIRST = (
+    "test_sweep.py",
+    "test_vio_hallway.py",
+    "test_vio_vialign.py",
+    "test_vio_health.py",
+    "test_eval.py",
+    "test_allan_cli.py",
+    "test_scaling.py",
+    "test_demo.py",
+    "test_cli.py",
+    "test_synth_realsense.py",
+    "test_fdir.py",
+    "test_noise_fit.py",
+    "test_synth.py",
+)
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: order within a file kept
 
 
 def _shared(sub: str) -> Path:
