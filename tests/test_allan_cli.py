@@ -39,6 +39,7 @@ def static_csv(tmp_path_factory) -> tuple[Path, object]:
     return path, preset
 
 
+@pytest.mark.slow
 def test_static_record_recovers_injected_white_noise(static_csv, tmp_path, capsys):
     path, preset = static_csv
     assert main(["allan", str(path), "--out", str(tmp_path), "--inflation", "2"]) == 0
@@ -93,6 +94,7 @@ def test_magpie_drive_refused_then_resampled_and_flagged(magpie_dir, tmp_path, c
     assert doc["channels"]["gx"]["white"]["value"] > 10 * 4.723e-05
 
 
+@pytest.mark.slow
 def test_euroc_imu_runs_and_is_flagged_dynamic(euroc_dir, tmp_path):
     path = euroc_dir / "mav0" / "imu0" / "data.csv"
     assert main(["allan", str(path), "--out", str(tmp_path)]) == 0
@@ -103,6 +105,7 @@ def test_euroc_imu_runs_and_is_flagged_dynamic(euroc_dir, tmp_path):
     assert (tmp_path / "imu.yaml").exists() and (tmp_path / "allan.png").exists()
 
 
+@pytest.mark.slow
 def test_time_window_selects_samples(static_csv, tmp_path, capsys):
     path, _ = static_csv
     assert main(["allan", str(path), "--out", str(tmp_path), "--start", "100", "--stop", "700"]) == 0
@@ -112,6 +115,7 @@ def test_time_window_selects_samples(static_csv, tmp_path, capsys):
     assert "holds 0 samples" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_fused_output_against_prediction_from_members(tmp_path, capsys):
     """simulate -> fuse -> allan --members: the virtual IMU's noise is what the map predicts."""
     sim = tmp_path / "sim"

@@ -185,6 +185,7 @@ def test_noise_free_imu_only_prediction_is_exact():
     assert be.stats["imu_only_keyframes"] == len(scene.frames_t_ns) - 1
 
 
+@pytest.mark.slow
 def test_vio_tracks_noisy_mems_trajectory():
     scene = make_scene(duration=12.0, seed=1)
     be = run_backend(scene, BackendParams())
@@ -205,6 +206,7 @@ def test_zero_velocity_detected_only_while_still():
     assert np.linalg.norm(be.states[10].v_world) < 0.02
 
 
+@pytest.mark.slow
 def test_camera_blackout_recovers():
     clean = make_scene(duration=12.0, seed=3)
     dark = make_scene(duration=12.0, seed=3, blackout=(6.0, 8.0))

@@ -12,6 +12,7 @@ import yaml
 from vimu.main import main
 
 
+@pytest.mark.slow
 @pytest.mark.shared_data
 def test_fuse_allan_run_eval_on_talbot_ugv_1(magpie_dir, tmp_path, capsys):
     drive = magpie_dir / "talbot_ugv_1"

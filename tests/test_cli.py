@@ -43,6 +43,7 @@ def test_version_and_a_commands_help(capsys):
     assert end.value.code == 2 and "invalid choice: 'evall'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", COMMANDS)
 def test_each_command_starts_as_a_program(command):
     """One subprocess per command: ``python -m vimu CMD --help`` imports the command and builds

@@ -84,6 +84,7 @@ def main_exit(argv: list[str]) -> int:
     return done.value.code
 
 
+@pytest.mark.slow
 def test_study_leaks_no_numpy_warning(tmp_path, capsys):
     """A short record leaves the walks unidentified (all axes NaN): the plot must not warn."""
     with warnings.catch_warnings():
@@ -132,6 +133,7 @@ def _euroc_copy(euroc_dir: Path, tmp_path: Path, corrupt: int) -> Path:
     return tmp_path / "euroc"
 
 
+@pytest.mark.slow
 @pytest.mark.shared_data
 def test_skip_bad_frames_drops_and_counts_undecodable_frames(euroc_dir, tmp_path, capsys):
     data = _euroc_copy(euroc_dir, tmp_path, corrupt=40)

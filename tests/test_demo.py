@@ -10,7 +10,7 @@ import yaml
 from vimu.main import main
 
 
-@pytest.mark.slow
+@pytest.mark.acceptance
 def test_demo_short_hallway(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--duration", "8", "--no-progress"]) == 0

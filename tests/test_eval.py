@@ -239,6 +239,7 @@ def test_alignment_of_straight_line_is_a_clear_error():
         align(line, line, Alignment.SE3, source="est.tum")
 
 
+@pytest.mark.slow
 def test_short_path_skips_long_rpe_with_a_note(gt, tmp_path):
     t = T_EST[:120]  # 6 s, about 6 m
     est = traj(t, *ground_robot(t - T0))
@@ -284,6 +285,7 @@ def drift_pair(tmp_path_factory) -> tuple[Path, Path]:
     return gt_path, run
 
 
+@pytest.mark.slow
 def test_vimu_eval_matches_evo_ape_and_rpe(drift_pair, tmp_path):
     gt_path, run = drift_pair
     est_path = run / "trajectory.tum"
@@ -322,6 +324,7 @@ def test_vimu_eval_matches_evo_ape_and_rpe(drift_pair, tmp_path):
 # --- report and CLI -----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_report_compares_configurations_with_embedded_plots(drift_pair, tmp_path):
     gt_path, run = drift_pair
     single = tmp_path / "run_a"
@@ -440,6 +443,7 @@ def test_to_evo_keeps_stamps_and_quaternion_order():
     np.testing.assert_allclose(ours.poses_se3[1][:3, 3], [4.0, 5.0, 6.0])
 
 
+@pytest.mark.slow
 def test_duplicate_ground_truth_rows_are_dropped_and_reported(drift_pair, tmp_path, capsys):
     gt_path, run = drift_pair
     lines = gt_path.read_text().splitlines()

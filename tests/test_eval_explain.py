@@ -170,6 +170,7 @@ def test_align_origin_maps_the_first_pose(tmp_path):
     assert m.metrics.alignment == "origin" and m.metrics.align_yaw_rad == pytest.approx(-1.0, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_eval_cli_defaults_fit_a_terminal_and_refuse_a_run_folder_as_gt(magpie_like, tmp_path, capsys):
     gt, run = magpie_like
     xyz, R = ground_robot(T_EST - T0)

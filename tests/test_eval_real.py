@@ -53,6 +53,7 @@ def _vimu_eval(argv: list[str]) -> dict:
     return json.loads((Path(args.out) / "metrics.json").read_text())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("dataset", "gt_rel", "every", "align", "evo_flags", "delta"),
     [

@@ -43,6 +43,7 @@ def report(tmp_path_factory):
     return evaluate_runs(gt, runs, root / "out", progress=False)
 
 
+@pytest.mark.slow
 def test_report_says_what_ran_and_saves_tables_and_aligned_trajectories(report):
     files = report.files
     summary = json.loads(files.metrics_json.read_text())
@@ -77,6 +78,7 @@ def test_report_says_what_ran_and_saves_tables_and_aligned_trajectories(report):
     assert sorted(p.name for p in files.plots.values()) == sorted(PLOT_FILES.values())
 
 
+@pytest.mark.slow
 def test_report_in_a_real_browser(report, browser, artifacts):
     page = report.files.report_html.as_uri()
     for width in (1400, 800):

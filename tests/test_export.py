@@ -308,6 +308,7 @@ def test_cli_export_in_the_dso_layout_reads_back(dataset, tmp_path, capsys):
 ROUND_TRIP_S, ROUND_TRIP_HZ = 8.0, 5.0
 
 
+@pytest.mark.slow
 def test_round_trip_through_vio_gives_the_same_trajectory(tmp_path):
     from vimu.datasets.synth.sequence import SynthConfig, synthesize
     from vimu.eval.metrics import evaluate

@@ -142,6 +142,7 @@ def test_refusion_keeps_the_output_bias_continuous_across_an_exclusion():
     assert np.allclose(oa, 0.0, atol=1e-3)
 
 
+@pytest.mark.slow
 def test_variance_test_catches_a_noise_burst_before_the_window_mean(monkeypatch):
     # Shorter latch-rate simulations keep this fast; the curves are cached, so clear them around it.
     monkeypatch.setattr(fdir, "LATCH_SIM_EPOCHS", 1 << 20)
@@ -277,6 +278,7 @@ def test_cli_bad_specs_exit_2_naming_the_field(tmp_path, capsys):
     assert not (tmp_path / "sim").exists()
 
 
+@pytest.mark.slow
 def test_cli_inject_then_fdir_finds_it(tmp_path, capsys):
     sim = tmp_path / "sim"
     assert (

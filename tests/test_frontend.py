@@ -446,6 +446,7 @@ def hallway():
     return cam, Renderer(hallway_world(0), cam, noise_sigma=1.0)
 
 
+@pytest.mark.slow
 def test_rendered_hallway_under_rotation_follows_the_true_homography(hallway):
     # A pure camera rotation maps undistorted pixels by K R K⁻¹ whatever the depth, so this
     # checks KLT, the renderer's lens and this undistortion against each other.

@@ -96,6 +96,7 @@ def test_tracking_pixels_map_to_full_resolution_pixel_centres(factor):
     np.testing.assert_allclose(fe._to_track(fe._to_full(centroid[None])), centroid[None], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_downscaled_tracking_through_a_lens_and_a_gyro_hint():
     # A radtan lens and a pure rotation with the gyro hint: positions go full → tracking px
     # and back through the distortion model; the rotation predicts them (K R K⁻¹, undistorted).

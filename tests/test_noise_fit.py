@@ -36,6 +36,7 @@ def test_white_noise_within_2_percent_at_1e6_samples():
     assert not fit["quantization"].fitted and fit["quantization"].value is None
 
 
+@pytest.mark.slow
 def test_random_walk_within_10_percent_at_1e7_samples_median_of_5_seeds():
     walks, slope_walks = [], []
     for seed in range(5):
@@ -62,6 +63,7 @@ def test_pure_white_noise_reports_no_random_walk():
         assert 0 < walk.upper_bound < 1e-5
 
 
+@pytest.mark.slow
 def test_model_based_ci_coverage_over_seeds():
     """With the EDF from the fitted model, the ±1σ band covers the truth ~68 % of the time."""
     inside = []

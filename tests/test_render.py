@@ -153,6 +153,7 @@ def test_depth_is_exact_and_nearer_surfaces_hide_farther_ones():
     assert abs(float(np.median(img[far_px])) - 60) <= 2
 
 
+@pytest.mark.slow
 def test_same_seed_same_image_and_noise_varies_by_frame():
     world = hallway_world(3)
     cam = realsense_color_camera()

@@ -24,6 +24,7 @@ def _virtual(study):
     return {r.n_imus: r for r in study.rows if r.kind == "virtual"}
 
 
+@pytest.mark.slow
 def test_gyro_arw_scales_as_one_over_sqrt_n(study):
     rows = _virtual(study)
     arw1 = rows[1].fitted["gyro_white"]
@@ -33,6 +34,7 @@ def test_gyro_arw_scales_as_one_over_sqrt_n(study):
         assert np.all(np.abs(ratio - 1) < 0.10), (n, ratio)
 
 
+@pytest.mark.slow
 def test_virtual_gyro_beats_tactical_from_four_imus(study):
     tactical = next(r for r in study.rows if r.kind == "tactical")
     tac = tactical.fitted["gyro_white"]
@@ -43,6 +45,7 @@ def test_virtual_gyro_beats_tactical_from_four_imus(study):
         assert better == (n >= 4), (n, r.fitted["gyro_white"], tac)
 
 
+@pytest.mark.slow
 def test_predicted_and_fitted_white_noise_agree_per_axis(study):
     for entry in compare_rows(study):
         for q in ("gyro_white", "accel_white"):
@@ -53,6 +56,7 @@ def test_predicted_and_fitted_white_noise_agree_per_axis(study):
             assert np.all(np.abs(r.fitted[q] / r.injected[q] - 1) < 0.10), (r.n_imus, q)
 
 
+@pytest.mark.slow
 def test_member_reference_raises_vrw_and_is_predicted(study):
     """Virtual frame at imu1: the accel map extrapolates over the lever arms (gain > 1/√N)."""
     st = scaling_study([1, 2, 6], reference="imu1", duration_s=600.0, tactical_duration_s=300.0, seed=3)
@@ -80,6 +84,7 @@ def test_prediction_is_the_linear_map_of_member_densities():
     np.testing.assert_allclose(pred.density["gyro_white"], np.sqrt((sigma**2).mean(axis=0) / 8), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_rate_random_walk_prediction_on_a_longer_record():
     """1 h: the accel walk is identified; fit vs prediction within the record's statistics (~20 %)."""
     st = scaling_study([1, 4], duration_s=3600.0, tactical_duration_s=600.0, seed=5)
@@ -92,6 +97,7 @@ def test_rate_random_walk_prediction_on_a_longer_record():
     assert abs(np.median(fitted / predicted) - 1) < 0.25, fitted / predicted
 
 
+@pytest.mark.slow
 def test_cli_writes_table_and_figure(tmp_path, capsys):
     code = main(
         ["study", "scaling", "--n", "1..3,8", "--layout", "cube", "--duration", "300",
@@ -115,6 +121,7 @@ def test_cli_writes_table_and_figure(tmp_path, capsys):
     assert "N values must be >= 1" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_figure_ticks_every_n_and_marks_upper_bounds(study):
     from vimu.eval.scaling_plot import _ORDER, scaling_figure
 

@@ -179,6 +179,7 @@ def test_white_noise_std_matches_density(preset):
     np.testing.assert_allclose(a_noise.std(0), p.accel.white * np.sqrt(rate), rtol=0.03)
 
 
+@pytest.mark.slow
 def test_bias_random_walk_variance_grows_as_K2_t():
     K, rate = 2e-4, 10.0
     p = _white_walk(1e-4, K)
@@ -480,6 +481,7 @@ def test_random_intrinsics_follow_the_preset_tolerances_and_the_seed():
     assert np.median(angles) == pytest.approx(1.54 * p.misalignment_sigma_rad, rel=0.15)  # χ₃ median
 
 
+@pytest.mark.slow
 def test_cli_output_runs_through_vimu_allan(tmp_path, capsys):
     import json
 

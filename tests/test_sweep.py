@@ -101,7 +101,7 @@ def _done(out: Path) -> set[str]:
         return set()
 
 
-@pytest.mark.slow
+@pytest.mark.acceptance
 def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(
     sweep_file, dask_cluster, tmp_path, capsys
 ):
@@ -170,7 +170,7 @@ def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(
     }
 
 
-@pytest.mark.slow
+@pytest.mark.acceptance
 def test_dying_run_is_recorded_failed_and_the_rest_finish(tmp_path, capsys):
     """One of three runs exits with 139; a synthetic sequence shared by all is generated once."""
     doc = {

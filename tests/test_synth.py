@@ -91,6 +91,7 @@ def test_exact_imu0_agrees_with_the_ground_truth_and_the_camera_looks_ahead():
     assert np.einsum("ni,ni->n", z_world[moving], heading).min() > 0.9
 
 
+@pytest.mark.slow
 def test_short_sequence_writes_and_reads_back_identical(tmp_path):
     from vimu.datasets.camchain import read_camchain
     from vimu.datasets.euroc import read_euroc
@@ -148,6 +149,7 @@ def test_bad_requests_are_one_line_errors(tmp_path, capsys):
     assert "duration" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.shared_data
 def test_semi_synthetic_renders_along_the_real_drive(magpie_dir):
     from vimu.datasets.synth.semi import semi_synthetic
@@ -207,6 +209,7 @@ def _strapdown(gyro: np.ndarray, accel: np.ndarray, dt: float, q0, v0, p0) -> np
     return np.array(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", ["hallway", "handheld"])
 def test_integrating_exact_imu0_reproduces_the_written_truth_within_1mm_over_60s(preset):
     # End to end through the mount: the body's IMU, integrated, lands on the body's truth.

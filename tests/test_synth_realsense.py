@@ -139,6 +139,7 @@ def realsense(world):
     return synthesize(SynthConfig(preset="realsense", duration_s=20.0, seed=2), world=world)
 
 
+@pytest.mark.slow
 def test_written_calibration_is_off_the_true_one_by_the_recorded_amounts(realsense):
     truth = realsense.settings["realism"]
     cam = truth["camera"]
@@ -174,6 +175,7 @@ def test_written_calibration_is_off_the_true_one_by_the_recorded_amounts(realsen
     np.testing.assert_allclose(realsense.frames.R_world_cam[::50], R_true, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_imu0_is_a_factory_bmi055_with_jitter_and_near_duplicate_stamps(realsense):
     seq = realsense.sequence
     imu, calib = seq.imus["imu0"], seq.calibrations["imu0"]
@@ -217,6 +219,7 @@ def test_difficulty_zero_is_ideal_and_the_knob_scales_the_errors(world):
         SynthConfig(preset="realsense", difficulty=3.0)
 
 
+@pytest.mark.slow
 def test_written_sequence_holds_jpegs_and_the_written_calibration(tmp_path, world):
     from vimu.datasets.camchain import read_camchain
     from vimu.datasets.euroc import read_euroc
@@ -257,6 +260,7 @@ def test_gt_segments_split_at_long_holes_only():
     np.testing.assert_allclose([a * 1e-9 for a, _ in parts.short], [42.0])
 
 
+@pytest.mark.slow
 @pytest.mark.shared_data
 def test_semi_synthetic_talbot_1_renders_two_segments_around_the_tango_hole(magpie_dir, tmp_path):
     from vimu.main import main

@@ -17,7 +17,7 @@ from vimu.vio.config import resolve
 from vimu.vio.imu_source import VirtualImu
 from vimu.vio.pipeline import run_vio
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.acceptance
 
 
 def test_virtual_imu_vio_within_half_a_percent_of_the_path():

@@ -51,6 +51,7 @@ def hallway():
     return seq, source, resolve({"dataset": {"path": "-"}, "imu_source": {"virtual": ["imu1", "imu2"]}})
 
 
+@pytest.mark.slow
 def test_clean_run_is_vio_without_warning(hallway):
     seq, source, config = hallway
     with warnings.catch_warnings():
@@ -61,6 +62,7 @@ def test_clean_run_is_vio_without_warning(hallway):
     assert v.visual_fraction >= 0.85 and v.imu_only_fraction <= 0.1 and v.landmarks_median >= 30
 
 
+@pytest.mark.slow
 def test_camera_blacked_out_for_10_s_is_degraded_and_warns(hallway):
     seq, source, config = hallway
     t = seq.cameras["cam0"].t_ns

@@ -13,6 +13,7 @@ from vimu.main import main
 from vimu.vio.health import VisionHealth
 
 
+@pytest.mark.slow
 @pytest.mark.shared_data
 def test_run_writes_the_run_folder(magpie_dir, tmp_path, capsys):
     config = tmp_path / "drive.yaml"
@@ -76,6 +77,7 @@ def test_bad_config_is_one_line_and_exit_2(tmp_path, capsys):
     assert "file not found" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.shared_data
 def test_vio_on_real_stationary_euroc_frames_stays_put(euroc_dir, tmp_path, capsys):
     """Real images and IMU, platform standing (it moves ~2 mm): the estimate must not drift."""

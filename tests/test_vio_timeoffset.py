@@ -73,6 +73,7 @@ def test_reinit_waits_for_the_new_visual_part():
     assert "implausible speed" in policy.reason(0.0, True, _state(speed=9.0))
 
 
+@pytest.mark.slow
 def test_intrinsics_refined_from_pans():
     """A camera whose written fx, fy are 0.9 % and −0.6 % off, cx, cy by −2.7 and −1.1 px and
     whose written k1 is half the true one: fitted from the pans within a tenth of that."""

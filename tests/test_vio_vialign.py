@@ -22,7 +22,7 @@ from vimu.vio.vialign import AlignmentFailed, align
 START_S = 3.5  # accelerating: 1.5 s into the 2 s ramp
 
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.acceptance
 
 
 def _truth(syn, source, t_ns: np.ndarray):
