@@ -94,6 +94,11 @@ def _index(out: Path) -> dict:
     return json.loads((out / "sweep.json").read_text())
 
 
+def _finished_on_disk(out: Path, run_id: str) -> bool:
+    path = out / "runs" / run_id / "result.json"
+    return path.is_file() and json.loads(path.read_text())["status"] == "done"
+
+
 def _done(out: Path) -> set[str]:
     try:
         return {r["run_id"] for r in _index(out)["runs"] if r["status"] == "done"}
@@ -128,7 +133,10 @@ def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    finished = _done(local)
+    # What a resume sees: the run folders on disk. A worker moves a finished run into place before
+    # the sweep records it in sweep.json, so at the kill the index can be one run behind.
+    finished = {r["run_id"] for r in _index(local)["runs"] if _finished_on_disk(local, r["run_id"])}
+    assert _done(local) <= finished
     assert 3 <= len(finished) < 12, "the sweep was not killed midway"
     stamps = {r: (local / "runs" / r / "result.json").stat().st_mtime_ns for r in finished}
 
