@@ -9,7 +9,42 @@ from pathlib import Path
 
 import pytest
 
+# One thread per test process: the suite runs one process per core (`-n 2` on two cores), and
+# OpenBLAS's and OpenCV's thread pools on top of that only contend (set before numpy or cv2 load;
+# subprocesses inherit it). A value already in the environment wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "OPENCV_FOR_THREADS_NUM"):
+    os.environ.setdefault(_var, "1")
+
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+#: The files that take longest (seconds on two cores, `--durations`), longest first. With
+#: `--dist loadfile --no-loadscope-reorder` each worker takes the next file in collection order,
+#: so the long files start first and the short ones fill in around them, instead of a long file
+#: starting last and running alone. A file not listed keeps its place after these.
+LONGEST_FIRST = (
+    "test_sweep.py",
+    "test_vio_hallway.py",
+    "test_vio_vialign.py",
+    "test_vio_health.py",
+    "test_eval.py",
+    "test_allan_cli.py",
+    "test_scaling.py",
+    "test_demo.py",
+    "test_cli.py",
+    "test_synth_realsense.py",
+    "test_fdir.py",
+    "test_noise_fit.py",
+    "test_synth.py",
+)
+
+
+@pytest.hookimpl(tryfirst=True)  # before `-m` deselects by marker
+def pytest_collection_modifyitems(config, items) -> None:
+    for item in items:
+        if item.get_closest_marker("acceptance"):
+            item.add_marker(pytest.mark.slow)  # `-m "not slow"` leaves the acceptance runs out too
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: order within a file kept
 
 
 def _shared(sub: str) -> Path:
@@ -33,6 +68,25 @@ def euroc_dir() -> Path:
     return _shared("euroc_v101_micro")
 
 
+def render_frames_once(seq) -> None:
+    """Keep every rendered frame of ``seq``'s cameras, for fixtures whose sequence several VIO
+    runs read: a frame is a pure function of its index (the pixel noise is seeded per frame), so
+    the later runs get the same pixels without rendering them again. Frames are read-only: a
+    consumer that wrote into one would otherwise change the next run's input."""
+    for cam in seq.cameras.values():
+        render, frames = cam.images, {}
+
+        def cached(i: int, render=render, frames=frames):
+            image = frames.get(i)
+            if image is None:
+                image = render(i)
+                image.flags.writeable = False
+                frames[i] = image
+            return image
+
+        cam.images = cached
+
+
 @pytest.fixture(scope="session")
 def hallway_20s():
     """The 20 s rendered hallway (seed 0: 2 s still, 2 s accelerating, then cruising) and its
@@ -45,6 +99,7 @@ def hallway_20s():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the virtual IMU's unobservable-axis notice
         syn = synthesize(SynthConfig(preset="hallway", duration_s=20.0, seed=0))
+        render_frames_once(syn.sequence)
         source = VirtualImu.from_sequence(
             syn.sequence, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration"
         )

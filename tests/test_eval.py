@@ -239,6 +239,7 @@ def test_alignment_of_straight_line_is_a_clear_error():
         align(line, line, Alignment.SE3, source="est.tum")
 
 
+@pytest.mark.slow
 def test_short_path_skips_long_rpe_with_a_note(gt, tmp_path):
     t = T_EST[:120]  # 6 s, about 6 m
     est = traj(t, *ground_robot(t - T0))
@@ -284,6 +285,7 @@ def drift_pair(tmp_path_factory) -> tuple[Path, Path]:
     return gt_path, run
 
 
+@pytest.mark.slow
 def test_vimu_eval_matches_evo_ape_and_rpe(drift_pair, tmp_path):
     gt_path, run = drift_pair
     est_path = run / "trajectory.tum"
@@ -297,18 +299,14 @@ def test_vimu_eval_matches_evo_ape_and_rpe(drift_pair, tmp_path):
         ("se3", "evo_rpe", ("rpe", 5.0, "rot_rad"), ["-a", "-r", "angle_rad", "--delta", "5", *rpe_pairs]),
         ("sim3", "evo_rpe", ("rpe", 10.0, "trans_m"), ["-a", "-s", "--delta", "10", *rpe_pairs]),
     ]
-    procs = [
-        evo(tool, [str(gt_path), str(est_path), *flags], tmp_path / f"evo{k}.zip")
-        for k, (_, tool, _, flags) in enumerate(cases)
-    ]
     reports = {}
     for method in ("se3", "sim3"):
         out = tmp_path / method
         assert _run_vimu_eval(["--gt", str(gt_path), str(run), "--out", str(out), "--align", method]) == 0
         reports[method] = json.loads((out / "metrics.json").read_text())["configurations"][0]
-    for k, ((method, tool, key, flags), proc) in enumerate(zip(cases, procs, strict=True)):
-        log, _ = proc.communicate(timeout=120)
-        assert proc.returncode == 0, f"{tool} {flags} failed:\n{log}"
+    for k, (method, tool, key, flags) in enumerate(cases):
+        done = evo(tool, [str(gt_path), str(est_path), *flags], tmp_path / f"evo{k}.zip")
+        assert done.returncode == 0, f"{tool} {flags} failed:\n{done.log}"
         evo_stats = file_interface.load_res_file(tmp_path / f"evo{k}.zip").stats
         ours = reports[method]
         if key[0] == "rpe":
@@ -326,6 +324,7 @@ def test_vimu_eval_matches_evo_ape_and_rpe(drift_pair, tmp_path):
 # --- report and CLI -----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_report_compares_configurations_with_embedded_plots(drift_pair, tmp_path):
     gt_path, run = drift_pair
     single = tmp_path / "run_a"
@@ -444,6 +443,7 @@ def test_to_evo_keeps_stamps_and_quaternion_order():
     np.testing.assert_allclose(ours.poses_se3[1][:3, 3], [4.0, 5.0, 6.0])
 
 
+@pytest.mark.slow
 def test_duplicate_ground_truth_rows_are_dropped_and_reported(drift_pair, tmp_path, capsys):
     gt_path, run = drift_pair
     lines = gt_path.read_text().splitlines()

@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import render_frames_once
 
 from vimu.datasets.synth.sequence import SynthConfig, synthesize
 from vimu.fusion.array import UnobservableWarning
@@ -44,11 +45,13 @@ def test_status_from_keyframe_records():
 @pytest.fixture(scope="module")
 def hallway():
     seq = synthesize(SynthConfig(preset="hallway", duration_s=24.0, seed=0)).sequence
+    render_frames_once(seq)  # both runs read the same frames
     with pytest.warns(UnobservableWarning):  # a flat array
         source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration")
     return seq, source, resolve({"dataset": {"path": "-"}, "imu_source": {"virtual": ["imu1", "imu2"]}})
 
 
+@pytest.mark.slow
 def test_clean_run_is_vio_without_warning(hallway):
     seq, source, config = hallway
     with warnings.catch_warnings():
@@ -59,6 +62,7 @@ def test_clean_run_is_vio_without_warning(hallway):
     assert v.visual_fraction >= 0.85 and v.imu_only_fraction <= 0.1 and v.landmarks_median >= 30
 
 
+@pytest.mark.slow
 def test_camera_blacked_out_for_10_s_is_degraded_and_warns(hallway):
     seq, source, config = hallway
     t = seq.cameras["cam0"].t_ns
