@@ -27,7 +27,6 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
-from scipy import stats
 
 from vimu.core.errors import VimuError
 from vimu.fusion.edf import edf_greenhall
@@ -665,6 +664,10 @@ def chi2_interval(adev: np.ndarray, edf: np.ndarray, confidence: float) -> tuple
     """Chi-square bounds of an Allan deviation with ``edf`` degrees of freedom (SP 1065 eq. 45)."""
     if not 0 < confidence < 1:
         raise VimuError(f"confidence must be in (0, 1), got {confidence}", field="confidence")
+    # Imported here: scipy.stats takes ~0.4 s to load, and every VIO or sweep run imports
+    # this module without needing it.
+    from scipy import stats
+
     tail = (1 - confidence) / 2
     low = adev * np.sqrt(edf / stats.chi2.ppf(1 - tail, edf))
     high = adev * np.sqrt(edf / stats.chi2.ppf(tail, edf))

@@ -38,7 +38,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy import integrate, optimize, special, stats
+from scipy import integrate, optimize, special
 
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuCalibration, ImuSamples
@@ -384,6 +384,8 @@ def minimum_detectable_bias(
     test ``bias``: |Σp|²/L against χ²(dof); ``chi2``: Σ|p|² against χ²(L·dof). A bias b on channel
     ij adds the non-centrality L·(b/σp_ij)² to either (σp: :meth:`ParityModel.parity_sigma`).
     """
+    from scipy import stats  # ~0.4 s to load: only here (see fusion.allan.chi2_interval)
+
     if test == "chi2" or not np.isfinite(thresholds.bias):
         D, h = thresholds.window * thresholds.dof, thresholds.full
     else:

@@ -36,7 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize
 
 from vimu.core.errors import VimuError
 from vimu.core.types import NoiseDensities
@@ -359,6 +359,8 @@ def _upper_bounds(avar_points: np.ndarray, edf: np.ndarray, A_all: np.ndarray) -
     by the tightest one-sided chi-square upper limit over the fitted points, each at level
     1 − 0.05/points (Bonferroni): the bound holds with ≥ 95 % confidence jointly, whether or not
     the term is identified (Kalibr and VIO need a number for an unresolved walk)."""
+    from scipy import stats  # ~0.4 s to load: only when a fit runs (see fusion.allan.chi2_interval)
+
     level = 0.05 / avar_points.size
     upper_var = avar_points * edf / stats.chi2.ppf(level, edf)
     return np.min(upper_var[:, None] / A_all, axis=0)
