@@ -121,6 +121,11 @@ def main() -> None:
             f = s["intrinsics"][-1]
             fits = len(s["intrinsics"])
             intr = f"{f['fx']:.1f} {f['fy']:.1f} {f['cx']:.1f} {f['cy']:.1f} {f['k1']:.4f} ({fits})"
+        elif s.get("camera_calibration"):  # backend.calibrate_camera: the graph's K(0)
+            f = s["camera_calibration"]
+            intr = f"{f['fx']:.1f} {f['fy']:.1f} {f['cx']:.1f} {f['cy']:.1f}" + "".join(
+                f" {k}={f[k]:.4f}" for k in ("k1", "k2") if k in f
+            )
         print(
             f"| {name} | {args.source} | {v.keyframes} | {100 * v.visual_fraction:.0f}% | {s['landmarks']} | "
             f"{s['rejected_triangulations']} | {v.reinitializations} | {v.smoother_resets} | "

@@ -46,7 +46,7 @@ from gtsam import (
     FixedLagSmootherKeyTimestampMap,
     IncrementalFixedLagSmoother,
 )
-from gtsam.symbol_shorthand import B, L, V, X
+from gtsam.symbol_shorthand import B, C, K, L, V, X
 
 from vimu.core.constants import GRAVITY
 from vimu.core.errors import VimuError
@@ -99,6 +99,10 @@ class BackendParams:
     estimate_intrinsics: refine fx, fy, cx, cy, k1 of a radtan camera online from fast turns
         and the gyro (``vimu.vio.intrinsics``; needs ``estimate_time_offset``). Off by default:
         on the ``realsense`` preset it pulled fy 2.6 % away from the truth (docs/vio.md).
+    calibrate_camera: the undistorted pinhole's fx, fy, cx, cy as a variable K(0) of the graph
+        (``Cal3_S2``, skew held at 0) that every projection factor sees, with a prior at the
+        written values of σ ``calib_focal_rel``·f and ``calib_center_px``; re-stamped at every
+        update so the smoother never marginalizes it.
     """
 
     lag_s: float = 3.0
@@ -134,6 +138,9 @@ class BackendParams:
     estimate_time_offset: bool = True
     max_time_offset_s: float = 0.05
     estimate_intrinsics: bool = False
+    calibrate_camera: bool = False
+    calib_focal_rel: float = 0.01
+    calib_center_px: float = 3.0
 
     def __post_init__(self) -> None:
         if self.factorization not in ("qr", "cholesky"):
@@ -227,6 +234,13 @@ class VioBackend:
         self.K = gtsam.Cal3_S2(K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2])
         self._K_inv = np.linalg.inv(self.K.K())
         self.src_P_cam = pose3(R_src_cam, p_src_cam)
+        # Camera-pose variables C(k) = X(k)∘src_P_cam (calibrate_camera): GTSAM's projection
+        # factor with a calibration variable, GeneralSFMFactor2, has no body-to-sensor pose.
+        self._cam_sigma = gtsam.noiseModel.Isotropic.Sigma(6, 1e-4)
+        self._cams: set[int] = set()
+        f_sigma = self.params.calib_focal_rel * np.array([self.K.fx(), self.K.fy()])
+        # Skew is not a calibration parameter here: a tight prior holds it at 0.
+        self._calib_sigma = np.r_[f_sigma, 1e-3, [self.params.calib_center_px] * 2]
         self.pixel_noise = gtsam.noiseModel.Robust.Create(
             gtsam.noiseModel.mEstimator.Huber.Create(self.params.huber_k),
             gtsam.noiseModel.Isotropic.Sigma(2, self.params.pixel_sigma),
@@ -238,7 +252,7 @@ class VioBackend:
         self._live: set[int] = set()  # landmarks in the smoother's window
         self.n_landmarks = 0
         self.estimate = gtsam.Values()
-        self.stats: dict[str, int] = {
+        self.stats: dict[str, int | dict[str, float]] = {
             "keyframes": 0,
             "landmarks": 0,
             "projection_factors": 0,
@@ -325,6 +339,7 @@ class VioBackend:
         self.smoother = self._new_smoother()
         self.tracks.clear()
         self._live.clear()
+        self._cams.clear()
         bias = gtsam.imuBias.ConstantBias(state.accel_bias, state.gyro_bias)
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
@@ -353,9 +368,16 @@ class VioBackend:
         values.insert(X(i), pose)
         values.insert(V(i), state.v_world)
         values.insert(B(i), bias)
+        keys = [X(i), V(i), B(i)]
+        if params.calibrate_camera:
+            # The written calibration's spread; after a restart, centred on the estimate so far.
+            sigmas = gtsam.noiseModel.Diagonal.Sigmas(self._calib_sigma)
+            graph.add(gtsam.PriorFactorCal3_S2(K(0), self.K, sigmas))
+            values.insert(K(0), self.K)
+            keys.append(K(0))
         stamp = self._t(self.t_ns[i])
         timestamps = FixedLagSmootherKeyTimestampMap()
-        for key in (X(i), V(i), B(i)):
+        for key in keys:
             timestamps.insert((key, stamp))
         self.smoother.update(graph, values, timestamps)
         self.estimate = self.smoother.calculateEstimate()
@@ -398,6 +420,8 @@ class VioBackend:
         graph.add(gtsam.CombinedImuFactor(X(i - 1), V(i - 1), X(i), V(i), B(i - 1), B(i), pim))
         stamp = self._t(t_ns)
         stamps = {X(i): stamp, V(i): stamp, B(i): stamp}
+        if self.params.calibrate_camera:
+            stamps[K(0)] = stamp  # never marginalized: it is seen by the whole window
         toc = time.perf_counter()
         self.timing["imu_preintegration"] += toc - tic
 
@@ -533,7 +557,7 @@ class VioBackend:
                 if not self._reprojects(camera_i, point, z, gate_i):
                     self.stats["gated_observations"] += 1
                     continue
-                graph.add(self._factor(z, i, track.landmark))
+                graph.add(self._factor(z, i, track.landmark, graph, values, stamps))
                 stamps[L(track.landmark)] = stamp
                 added += 1
                 continue
@@ -567,7 +591,7 @@ class VioBackend:
             stamps[L(j)] = stamp
             for (k, zk, _), keep in zip(obs, tri.kept, strict=True):
                 if keep:
-                    graph.add(self._factor(zk, k, j))
+                    graph.add(self._factor(zk, k, j, graph, values, stamps))
                     added += 1
                 else:
                     self.stats["dropped_views"] += 1
@@ -582,11 +606,23 @@ class VioBackend:
             self._kf_since_visual[i] = 0.0
         return added
 
-    def _factor(self, z: np.ndarray, k: int, j: int) -> gtsam.GenericProjectionFactorCal3_S2:
+    def _factor(self, z: np.ndarray, k: int, j: int, graph, values, stamps) -> gtsam.NonlinearFactor:
+        """Projection factor of landmark j in keyframe k (with calibrate_camera, on C(k) and K(0),
+        creating C(k) in ``graph``/``values``/``stamps`` the first time)."""
         self._kf_factors[k] += 1
         if k != len(self.t_ns) - 1:
             self._kf_since_visual[k] = 0.0
-        return gtsam.GenericProjectionFactorCal3_S2(z, self.pixel_noise, X(k), L(j), self.K, self.src_P_cam)
+        if not self.params.calibrate_camera:
+            noise, K_, S = self.pixel_noise, self.K, self.src_P_cam
+            return gtsam.GenericProjectionFactorCal3_S2(z, noise, X(k), L(j), K_, S)
+        if k not in self._cams:
+            # C(k) rigidly tied to X(k) (σ 1e-4: the extrinsic is not estimated here).
+            pose = values.atPose3(X(k)) if values.exists(X(k)) else self.estimate.atPose3(X(k))
+            values.insert(C(k), pose.compose(self.src_P_cam))
+            graph.add(gtsam.BetweenFactorPose3(X(k), C(k), self.src_P_cam, self._cam_sigma))
+            stamps[C(k)] = self._t(self.t_ns[k])
+            self._cams.add(k)
+        return gtsam.GeneralSFMFactor2Cal3_S2(z, self.pixel_noise, C(k), L(j), K(0))
 
     @staticmethod
     def _reprojects(
@@ -645,7 +681,12 @@ class VioBackend:
         self._refresh_states()
 
     def _refresh_states(self) -> None:
-        """Copy the smoother's estimate of every keyframe still in the window."""
+        """Copy the smoother's estimate of every keyframe still in the window (and of K)."""
+        if self.params.calibrate_camera and self.estimate.exists(K(0)):
+            self.K = self.estimate.atCal3_S2(K(0))
+            self._K_inv = np.linalg.inv(self.K.K())
+            fx, fy, _, cx, cy = (float(v) for v in self.K.vector())
+            self.stats["camera_calibration"] = {"fx": fx, "fy": fy, "cx": cx, "cy": cy}
         for k in range(len(self.states) - 1, -1, -1):
             if not self.estimate.exists(X(k)):
                 break
