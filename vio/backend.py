@@ -138,7 +138,7 @@ class BackendParams:
     estimate_time_offset: bool = True
     max_time_offset_s: float = 0.05
     estimate_intrinsics: bool = False
-    calibrate_camera: bool = False
+    calibrate_camera: bool = True
     calib_focal_rel: float = 0.01
     calib_center_px: float = 3.0
 
