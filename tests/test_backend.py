@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vimu.core.errors import VimuError
 from vimu.core.types import ImuSamples, NoiseDensities
 from vimu.vio.backend import BackendParams, KeyframeState, VioBackend
 from vimu.vio.preintegration import imu_intervals
@@ -239,3 +240,10 @@ def test_wrong_intrinsics_refined_in_the_graph():
     rmse, length = ate_rmse(scene, be)
     assert rmse < 0.005 * length, (rmse, length)
     assert be.stats["smoother_resets"] == 0
+
+
+def test_side_intrinsics_estimate_excludes_graph_calibration():
+    with pytest.raises(VimuError) as err:
+        BackendParams(estimate_intrinsics=True)
+    assert err.value.field == "estimate_intrinsics"
+    assert BackendParams(estimate_intrinsics=True, calibrate_camera=False).estimate_intrinsics
