@@ -14,11 +14,14 @@ Read it top to bottom like GTSAM's Python examples:
 Variables (all in the IMU *source* frame ``src`` — a single IMU or the virtual IMU — because
 preintegration happens there; the camera sits at ``T_src_cam``):
 X(i) ``T_world_src`` at keyframe i, V(i) velocity of ``src`` in world [m/s], B(i) the
-IMU bias (accel, gyro), L(j) a landmark in world [m].
+IMU bias (accel, gyro), L(j) a landmark in world [m]; with ``calibrate_camera`` (default)
+also K(0) the camera's pinhole calibration [px] and C(k) = X(k)∘``T_src_cam`` the camera pose
+(``T_world_cam``) of every keyframe with projection factors.
 
-Visual factors: ``GenericProjectionFactorCal3_S2`` with explicit landmarks and a Huber loss,
-not smart factors. In a fixed-lag smoother a smart factor spans every pose that saw the
-track, so marginalizing one of those poses must remove and re-add the factor; GTSAM's
+Visual factors: ``GenericProjectionFactorCal3_S2`` (``GeneralSFMFactor2Cal3_S2`` on C(k), L(j),
+K(0) with ``calibrate_camera``) with explicit landmarks and a Huber loss, not smart factors.
+In a fixed-lag smoother a smart factor spans every pose that saw the track, so marginalizing
+one of those poses must remove and re-add the factor; GTSAM's
 ``IncrementalFixedLagSmoother`` does not do that and fails with indeterminant systems or
 stale factors. Explicit landmarks are ordinary variables: they carry a timestamp (their
 latest observation) and leave the window with it, which the smoother handles.
