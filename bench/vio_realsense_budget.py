@@ -72,6 +72,8 @@ VARIANTS = {
     "exact-but-imu": ALL - {"imu"},
     "only-time-exact": {"time"},
     "only-intrinsics-exact": {"intrinsics"},
+    "only-time-imu-exact": {"time", "imu"},
+    "only-time-extrinsics-exact": {"time", "extrinsics"},
 }
 
 
