@@ -231,7 +231,10 @@ def test_wrong_intrinsics_refined_in_the_graph():
     written[1, 1] *= 0.993
     written[0, 2] += 3.0
     written[1, 2] -= 2.0
-    be = run_backend(scene, BackendParams(calibrate_camera=True), K_written=written)
+    # The clock known (no online estimate): K(0) is in the graph from the start.
+    be = run_backend(
+        scene, BackendParams(calibrate_camera=True, estimate_time_offset=False), K_written=written
+    )
     cal = be.stats["camera_calibration"]
     est = np.array([cal["fx"], cal["fy"], cal["cx"], cal["cy"]])
     true = K[[0, 1, 0, 1], [0, 1, 2, 2]]
@@ -239,6 +242,30 @@ def test_wrong_intrinsics_refined_in_the_graph():
     assert np.all(np.abs(est - true) < 0.8 * np.abs(before - true)), (est, before)
     rmse, length = ate_rmse(scene, be)
     assert rmse < 0.005 * length, (rmse, length)
+    assert be.stats["smoother_resets"] == 0
+
+
+def test_calibration_waits_for_the_camera_clock():
+    """With the clock estimated online K(0) joins the graph only after ``free_calibration``."""
+    scene = make_scene(duration=4.0, seed=1)
+    be = VioBackend(scene.imu, MEMS, K, R_BODY_CAM, P_BODY_CAM, BackendParams())
+    state0 = KeyframeState(
+        int(scene.frames_t_ns[0]),
+        scene.R_world_body[0],
+        scene.p_world_body[0],
+        np.zeros(3),
+        np.zeros(3),
+        np.zeros(3),
+    )
+    be.initialize(int(scene.frames_t_ns[0]), state0, stationary=True)
+    frames = list(zip(scene.frames_t_ns[1:], scene.observations[1:], strict=True))
+    for t, (ids, uv) in frames[:20]:
+        be.add_keyframe(int(t), ids, uv)
+    assert "camera_calibration" not in be.stats
+    be.free_calibration()
+    for t, (ids, uv) in frames[20:]:
+        be.add_keyframe(int(t), ids, uv)
+    assert "camera_calibration" in be.stats
     assert be.stats["smoother_resets"] == 0
 
 

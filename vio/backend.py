@@ -107,7 +107,11 @@ class BackendParams:
     calibrate_camera: the undistorted pinhole's fx, fy, cx, cy as a variable K(0) of the graph
         (``Cal3_S2``, skew held at 0) that every projection factor sees, with a prior at the
         written values of σ ``calib_focal_rel``·f and ``calib_center_px``; re-stamped at every
-        update so the smoother never marginalizes it.
+        update so the smoother never marginalizes it. With ``estimate_time_offset`` it is
+        freed only once the camera clock has its first estimate (``free_calibration``, called by
+        the pipeline): in a pan an unknown clock offset shifts the image like a principal
+        point, and K took it up (realsense seed 3, 60 s: cx −10 px, cy +12 px in 12 s, then
+        the run diverged).
     """
 
     lag_s: float = 3.0
@@ -250,6 +254,9 @@ class VioBackend:
         # factor with a calibration variable, GeneralSFMFactor2, has no body-to-sensor pose.
         self._cam_sigma = gtsam.noiseModel.Isotropic.Sigma(6, 1e-4)
         self._cams: set[int] = set()
+        # K(0) is in the graph from the start, or once free_calibration says the clock is known.
+        self._calib_on = self.params.calibrate_camera and not self.params.estimate_time_offset
+        self._calib_pending = False
         f_sigma = self.params.calib_focal_rel * np.array([self.K.fx(), self.K.fy()])
         # Skew is not a calibration parameter here: a tight prior holds it at 0.
         self._calib_sigma = np.r_[f_sigma, 1e-3, [self.params.calib_center_px] * 2]
@@ -381,7 +388,7 @@ class VioBackend:
         values.insert(V(i), state.v_world)
         values.insert(B(i), bias)
         keys = [X(i), V(i), B(i)]
-        if params.calibrate_camera:
+        if self._calib_on:
             # The written calibration's spread; after a restart, centred on the estimate so far.
             sigmas = gtsam.noiseModel.Diagonal.Sigmas(self._calib_sigma)
             graph.add(gtsam.PriorFactorCal3_S2(K(0), self.K, sigmas))
@@ -393,6 +400,12 @@ class VioBackend:
             timestamps.insert((key, stamp))
         self.smoother.update(graph, values, timestamps)
         self.estimate = self.smoother.calculateEstimate()
+
+    def free_calibration(self) -> None:
+        """Let the graph estimate the camera calibration from the next keyframe on (with
+        ``calibrate_camera``; a no-op once it does)."""
+        if self.params.calibrate_camera and not self._calib_on:
+            self._calib_pending = True
 
     # -- one keyframe -----------------------------------------------------------------------
 
@@ -432,7 +445,13 @@ class VioBackend:
         graph.add(gtsam.CombinedImuFactor(X(i - 1), V(i - 1), X(i), V(i), B(i - 1), B(i), pim))
         stamp = self._t(t_ns)
         stamps = {X(i): stamp, V(i): stamp, B(i): stamp}
-        if self.params.calibrate_camera:
+        if self._calib_pending:  # freed: K(0) joins the graph at its prior
+            graph.add(
+                gtsam.PriorFactorCal3_S2(K(0), self.K, gtsam.noiseModel.Diagonal.Sigmas(self._calib_sigma))
+            )
+            values.insert(K(0), self.K)
+            self._calib_on, self._calib_pending = True, False
+        if self._calib_on:
             stamps[K(0)] = stamp  # never marginalized: it is seen by the whole window
         toc = time.perf_counter()
         self.timing["imu_preintegration"] += toc - tic
@@ -624,7 +643,7 @@ class VioBackend:
         self._kf_factors[k] += 1
         if k != len(self.t_ns) - 1:
             self._kf_since_visual[k] = 0.0
-        if not self.params.calibrate_camera:
+        if not self._calib_on:
             noise, K_, S = self.pixel_noise, self.K, self.src_P_cam
             return gtsam.GenericProjectionFactorCal3_S2(z, noise, X(k), L(j), K_, S)
         if k not in self._cams:
@@ -694,7 +713,7 @@ class VioBackend:
 
     def _refresh_states(self) -> None:
         """Copy the smoother's estimate of every keyframe still in the window (and of K)."""
-        if self.params.calibrate_camera and self.estimate.exists(K(0)):
+        if self._calib_on and self.estimate.exists(K(0)):
             self.K = self.estimate.atCal3_S2(K(0))
             self._K_inv = np.linalg.inv(self.K.K())
             fx, fy, _, cx, cy = (float(v) for v in self.K.vector())

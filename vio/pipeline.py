@@ -209,6 +209,8 @@ def run_vio(
         t = int(cam.t_ns[i])
         if clock is not None:
             clock.add_frame(t, obs.track_ids, obs.xy)
+            if clock.history:  # the clock is known: the graph may calibrate the camera now
+                be.free_calibration()
         if intrinsics is not None:
             intrinsics.add_frame(t, obs.track_ids, obs.uv_raw)
         if obs.is_keyframe or (t - last_kf) >= max_keyframe_interval_s * 1e9:
