@@ -14,11 +14,14 @@ Read it top to bottom like GTSAM's Python examples:
 Variables (all in the IMU *source* frame ``src`` — a single IMU or the virtual IMU — because
 preintegration happens there; the camera sits at ``T_src_cam``):
 X(i) ``T_world_src`` at keyframe i, V(i) velocity of ``src`` in world [m/s], B(i) the
-IMU bias (accel, gyro), L(j) a landmark in world [m].
+IMU bias (accel, gyro), L(j) a landmark in world [m]; with ``calibrate_camera`` (default)
+also K(0) the camera's pinhole calibration [px] and C(k) = X(k)∘``T_src_cam`` the camera pose
+(``T_world_cam``) of every keyframe with projection factors.
 
-Visual factors: ``GenericProjectionFactorCal3_S2`` with explicit landmarks and a Huber loss,
-not smart factors. In a fixed-lag smoother a smart factor spans every pose that saw the
-track, so marginalizing one of those poses must remove and re-add the factor; GTSAM's
+Visual factors: ``GenericProjectionFactorCal3_S2`` (``GeneralSFMFactor2Cal3_S2`` on C(k), L(j),
+K(0) with ``calibrate_camera``) with explicit landmarks and a Huber loss, not smart factors.
+In a fixed-lag smoother a smart factor spans every pose that saw the track, so marginalizing
+one of those poses must remove and re-add the factor; GTSAM's
 ``IncrementalFixedLagSmoother`` does not do that and fails with indeterminant systems or
 stale factors. Explicit landmarks are ordinary variables: they carry a timestamp (their
 latest observation) and leave the window with it, which the smoother handles.
@@ -46,7 +49,7 @@ from gtsam import (
     FixedLagSmootherKeyTimestampMap,
     IncrementalFixedLagSmoother,
 )
-from gtsam.symbol_shorthand import B, L, V, X
+from gtsam.symbol_shorthand import B, C, K, L, V, X
 
 from vimu.core.constants import GRAVITY
 from vimu.core.errors import VimuError
@@ -97,8 +100,18 @@ class BackendParams:
     estimate_time_offset: estimate the camera's clock offset online and put the keyframes on
         the IMU clock (``vimu.vio.timeoffset``); max_time_offset_s: its search range ±, s.
     estimate_intrinsics: refine fx, fy, cx, cy, k1 of a radtan camera online from fast turns
-        and the gyro (``vimu.vio.intrinsics``; needs ``estimate_time_offset``). Off by default:
-        on the ``realsense`` preset it pulled fy 2.6 % away from the truth (docs/vio.md).
+        and the gyro (``vimu.vio.intrinsics``; needs ``estimate_time_offset``, and
+        ``calibrate_camera: false``: re-undistorting the pixels mid-run changes what the graph's
+        K(0) calibrates). Off by default: on the ``realsense`` preset it pulled fy 2.6 % away
+        from the truth, and on top of ``calibrate_camera`` it made every seed worse (docs/vio.md).
+    calibrate_camera: the undistorted pinhole's fx, fy, cx, cy as a variable K(0) of the graph
+        (``Cal3_S2``, skew held at 0) that every projection factor sees, with a prior at the
+        written values of σ ``calib_focal_rel``·f and ``calib_center_px``; re-stamped at every
+        update so the smoother never marginalizes it. With ``estimate_time_offset`` it is
+        freed only once the camera clock has its first estimate (``free_calibration``, called by
+        the pipeline): in a pan an unknown clock offset shifts the image like a principal
+        point, and K took it up (realsense seed 3, 60 s: cx −10 px, cy +12 px in 12 s, then
+        the run diverged).
     """
 
     lag_s: float = 3.0
@@ -134,6 +147,9 @@ class BackendParams:
     estimate_time_offset: bool = True
     max_time_offset_s: float = 0.05
     estimate_intrinsics: bool = False
+    calibrate_camera: bool = True
+    calib_focal_rel: float = 0.01
+    calib_center_px: float = 3.0
 
     def __post_init__(self) -> None:
         if self.factorization not in ("qr", "cholesky"):
@@ -151,6 +167,13 @@ class BackendParams:
         for name in ("lag_s", "noise_inflation", "pixel_sigma", "huber_k", "max_reproj_px"):
             if not getattr(self, name) > 0:
                 raise VimuError("must be positive", source="backend", field=name)
+        if self.estimate_intrinsics and self.calibrate_camera:
+            raise VimuError(
+                "estimate_intrinsics re-undistorts the pixels under the graph's calibration: "
+                "set calibrate_camera: false to use it",
+                source="backend",
+                field="estimate_intrinsics",
+            )
         if self.min_track_obs < 2:
             raise VimuError("must be at least 2", source="backend", field="min_track_obs")
 
@@ -227,6 +250,16 @@ class VioBackend:
         self.K = gtsam.Cal3_S2(K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2])
         self._K_inv = np.linalg.inv(self.K.K())
         self.src_P_cam = pose3(R_src_cam, p_src_cam)
+        # Camera-pose variables C(k) = X(k)∘src_P_cam (calibrate_camera): GTSAM's projection
+        # factor with a calibration variable, GeneralSFMFactor2, has no body-to-sensor pose.
+        self._cam_sigma = gtsam.noiseModel.Isotropic.Sigma(6, 1e-4)
+        self._cams: set[int] = set()
+        # K(0) is in the graph from the start, or once free_calibration says the clock is known.
+        self._calib_on = self.params.calibrate_camera and not self.params.estimate_time_offset
+        self._calib_pending = False
+        f_sigma = self.params.calib_focal_rel * np.array([self.K.fx(), self.K.fy()])
+        # Skew is not a calibration parameter here: a tight prior holds it at 0.
+        self._calib_sigma = np.r_[f_sigma, 1e-3, [self.params.calib_center_px] * 2]
         self.pixel_noise = gtsam.noiseModel.Robust.Create(
             gtsam.noiseModel.mEstimator.Huber.Create(self.params.huber_k),
             gtsam.noiseModel.Isotropic.Sigma(2, self.params.pixel_sigma),
@@ -238,7 +271,7 @@ class VioBackend:
         self._live: set[int] = set()  # landmarks in the smoother's window
         self.n_landmarks = 0
         self.estimate = gtsam.Values()
-        self.stats: dict[str, int] = {
+        self.stats: dict[str, int | dict[str, float]] = {
             "keyframes": 0,
             "landmarks": 0,
             "projection_factors": 0,
@@ -325,6 +358,7 @@ class VioBackend:
         self.smoother = self._new_smoother()
         self.tracks.clear()
         self._live.clear()
+        self._cams.clear()
         bias = gtsam.imuBias.ConstantBias(state.accel_bias, state.gyro_bias)
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
@@ -353,12 +387,25 @@ class VioBackend:
         values.insert(X(i), pose)
         values.insert(V(i), state.v_world)
         values.insert(B(i), bias)
+        keys = [X(i), V(i), B(i)]
+        if self._calib_on:
+            # The written calibration's spread; after a restart, centred on the estimate so far.
+            sigmas = gtsam.noiseModel.Diagonal.Sigmas(self._calib_sigma)
+            graph.add(gtsam.PriorFactorCal3_S2(K(0), self.K, sigmas))
+            values.insert(K(0), self.K)
+            keys.append(K(0))
         stamp = self._t(self.t_ns[i])
         timestamps = FixedLagSmootherKeyTimestampMap()
-        for key in (X(i), V(i), B(i)):
+        for key in keys:
             timestamps.insert((key, stamp))
         self.smoother.update(graph, values, timestamps)
         self.estimate = self.smoother.calculateEstimate()
+
+    def free_calibration(self) -> None:
+        """Let the graph estimate the camera calibration from the next keyframe on (with
+        ``calibrate_camera``; a no-op once it does)."""
+        if self.params.calibrate_camera and not self._calib_on:
+            self._calib_pending = True
 
     # -- one keyframe -----------------------------------------------------------------------
 
@@ -398,6 +445,14 @@ class VioBackend:
         graph.add(gtsam.CombinedImuFactor(X(i - 1), V(i - 1), X(i), V(i), B(i - 1), B(i), pim))
         stamp = self._t(t_ns)
         stamps = {X(i): stamp, V(i): stamp, B(i): stamp}
+        if self._calib_pending:  # freed: K(0) joins the graph at its prior
+            graph.add(
+                gtsam.PriorFactorCal3_S2(K(0), self.K, gtsam.noiseModel.Diagonal.Sigmas(self._calib_sigma))
+            )
+            values.insert(K(0), self.K)
+            self._calib_on, self._calib_pending = True, False
+        if self._calib_on:
+            stamps[K(0)] = stamp  # never marginalized: it is seen by the whole window
         toc = time.perf_counter()
         self.timing["imu_preintegration"] += toc - tic
 
@@ -543,7 +598,7 @@ class VioBackend:
                 if not self._reprojects(camera_i, point, z, gate_i):
                     self.stats["gated_observations"] += 1
                     continue
-                graph.add(self._factor(z, i, track.landmark))
+                graph.add(self._factor(z, i, track.landmark, graph, values, stamps))
                 stamps[L(track.landmark)] = stamp
                 added += 1
                 continue
@@ -577,7 +632,7 @@ class VioBackend:
             stamps[L(j)] = stamp
             for (k, zk, _), keep in zip(obs, tri.kept, strict=True):
                 if keep:
-                    graph.add(self._factor(zk, k, j))
+                    graph.add(self._factor(zk, k, j, graph, values, stamps))
                     added += 1
                 else:
                     self.stats["dropped_views"] += 1
@@ -592,11 +647,23 @@ class VioBackend:
             self._kf_since_visual[i] = 0.0
         return added
 
-    def _factor(self, z: np.ndarray, k: int, j: int) -> gtsam.GenericProjectionFactorCal3_S2:
+    def _factor(self, z: np.ndarray, k: int, j: int, graph, values, stamps) -> gtsam.NonlinearFactor:
+        """Projection factor of landmark j in keyframe k (with calibrate_camera, on C(k) and K(0),
+        creating C(k) in ``graph``/``values``/``stamps`` the first time)."""
         self._kf_factors[k] += 1
         if k != len(self.t_ns) - 1:
             self._kf_since_visual[k] = 0.0
-        return gtsam.GenericProjectionFactorCal3_S2(z, self.pixel_noise, X(k), L(j), self.K, self.src_P_cam)
+        if not self._calib_on:
+            noise, K_, S = self.pixel_noise, self.K, self.src_P_cam
+            return gtsam.GenericProjectionFactorCal3_S2(z, noise, X(k), L(j), K_, S)
+        if k not in self._cams:
+            # C(k) rigidly tied to X(k) (σ 1e-4: the extrinsic is not estimated here).
+            pose = values.atPose3(X(k)) if values.exists(X(k)) else self.estimate.atPose3(X(k))
+            values.insert(C(k), pose.compose(self.src_P_cam))
+            graph.add(gtsam.BetweenFactorPose3(X(k), C(k), self.src_P_cam, self._cam_sigma))
+            stamps[C(k)] = self._t(self.t_ns[k])
+            self._cams.add(k)
+        return gtsam.GeneralSFMFactor2Cal3_S2(z, self.pixel_noise, C(k), L(j), K(0))
 
     @staticmethod
     def _reprojects(
@@ -657,7 +724,12 @@ class VioBackend:
         self._refresh_states()
 
     def _refresh_states(self) -> None:
-        """Copy the smoother's estimate of every keyframe still in the window."""
+        """Copy the smoother's estimate of every keyframe still in the window (and of K)."""
+        if self._calib_on and self.estimate.exists(K(0)):
+            self.K = self.estimate.atCal3_S2(K(0))
+            self._K_inv = np.linalg.inv(self.K.K())
+            fx, fy, _, cx, cy = (float(v) for v in self.K.vector())
+            self.stats["camera_calibration"] = {"fx": fx, "fy": fy, "cx": cx, "cy": cy}
         for k in range(len(self.states) - 1, -1, -1):
             if not self.estimate.exists(X(k)):
                 break
