@@ -64,7 +64,9 @@ def test_run_writes_the_run_folder(magpie_dir, tmp_path, capsys):
     assert main(["eval", "--gt", gt, str(out), str(vio), "--out", str(tmp_path / "r")]) == 0
     printed = capsys.readouterr().out
     assert "imu1: vision: imu_only (dead reckoning)" in printed
-    assert f"vio: {health.summary()}" in printed
+    # A long health line wraps at 100 columns, continuation lines indented.
+    assert max(len(line) for line in printed.splitlines()) <= 100
+    assert f"vio: {health.summary()}" in " ".join(printed.split())
 
 
 def test_bad_config_is_one_line_and_exit_2(tmp_path, capsys):
