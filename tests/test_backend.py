@@ -250,7 +250,8 @@ def test_wrong_intrinsics_refined_in_the_graph():
 def test_calibration_waits_for_the_camera_clock():
     """With the clock estimated online K(0) joins the graph only after ``free_calibration``."""
     scene = make_scene(duration=4.0, seed=1)
-    be = VioBackend(scene.imu, MEMS, K, R_BODY_CAM, P_BODY_CAM, BackendParams())
+    params = BackendParams(calibrate_camera=True)
+    be = VioBackend(scene.imu, MEMS, K, R_BODY_CAM, P_BODY_CAM, params)
     state0 = KeyframeState(
         int(scene.frames_t_ns[0]),
         scene.R_world_body[0],
@@ -273,6 +274,6 @@ def test_calibration_waits_for_the_camera_clock():
 
 def test_side_intrinsics_estimate_excludes_graph_calibration():
     with pytest.raises(VimuError) as err:
-        BackendParams(estimate_intrinsics=True)
+        BackendParams(estimate_intrinsics=True, calibrate_camera=True)
     assert err.value.field == "estimate_intrinsics"
     assert BackendParams(estimate_intrinsics=True, calibrate_camera=False).estimate_intrinsics

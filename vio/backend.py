@@ -14,7 +14,7 @@ Read it top to bottom like GTSAM's Python examples:
 Variables (all in the IMU *source* frame ``src`` — a single IMU or the virtual IMU — because
 preintegration happens there; the camera sits at ``T_src_cam``):
 X(i) ``T_world_src`` at keyframe i, V(i) velocity of ``src`` in world [m/s], B(i) the
-IMU bias (accel, gyro), L(j) a landmark in world [m]; with ``calibrate_camera`` (default)
+IMU bias (accel, gyro), L(j) a landmark in world [m]; with ``calibrate_camera`` (opt-in)
 also K(0) the camera's pinhole calibration [px] and C(k) = X(k)∘``T_src_cam`` the camera pose
 (``T_world_cam``) of every keyframe with projection factors.
 
@@ -111,7 +111,11 @@ class BackendParams:
         freed only once the camera clock has its first estimate (``free_calibration``, called by
         the pipeline): in a pan an unknown clock offset shifts the image like a principal
         point, and K took it up (realsense seed 3, 60 s: cx −10 px, cy +12 px in 12 s, then
-        the run diverged).
+        the run diverged). Off by default: where the written calibration is right it takes
+        up the IMU's errors instead — on the semi-synthetic talbot_ugv_1 second segment (exact
+        intrinsics, real IMUs) ATE went from 1.36 to 4.92 % (imu1) and from 31.8 to 94.7 %
+        (virtual); on the ``realsense`` preset (intrinsics 0.5–1 % off) it helped imu0 and
+        was mixed for the virtual IMU (docs/vio.md).
     """
 
     lag_s: float = 3.0
@@ -147,7 +151,7 @@ class BackendParams:
     estimate_time_offset: bool = True
     max_time_offset_s: float = 0.05
     estimate_intrinsics: bool = False
-    calibrate_camera: bool = True
+    calibrate_camera: bool = False
     calib_focal_rel: float = 0.01
     calib_center_px: float = 3.0
 
