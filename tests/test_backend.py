@@ -135,8 +135,10 @@ def make_scene(
     return Scene(true, noisy, f_ns, observations, Rf, pf, trajectory(frames)[2], gyro_bias, accel_bias)
 
 
-def run_backend(scene: Scene, params: BackendParams, imu: ImuSamples | None = None, noise=MEMS, K_written=K):
-    """Keyframe every frame; start at the true pose, gyro bias from the still first 1.5 s.
+def start_backend(
+    scene: Scene, params: BackendParams, imu: ImuSamples | None = None, noise=MEMS, K_written=K
+) -> VioBackend:
+    """A back end started at the true pose, gyro bias from the still first 1.5 s.
     ``K_written``: (3, 3) px, the intrinsics handed to the back end (the scene uses ``K``)."""
     imu = imu or scene.imu
     be = VioBackend(imu, noise, K_written, R_BODY_CAM, P_BODY_CAM, params)
@@ -150,6 +152,12 @@ def run_backend(scene: Scene, params: BackendParams, imu: ImuSamples | None = No
         imu.gyro[still].mean(axis=0),
     )
     be.initialize(int(scene.frames_t_ns[0]), state0, stationary=True)
+    return be
+
+
+def run_backend(scene: Scene, params: BackendParams, imu: ImuSamples | None = None, noise=MEMS, K_written=K):
+    """:func:`start_backend`, then every frame a keyframe."""
+    be = start_backend(scene, params, imu, noise, K_written)
     for t, (ids, uv) in zip(scene.frames_t_ns[1:], scene.observations[1:], strict=True):
         be.add_keyframe(int(t), ids, uv)
     return be
@@ -250,17 +258,7 @@ def test_wrong_intrinsics_refined_in_the_graph():
 def test_calibration_waits_for_the_camera_clock():
     """With the clock estimated online K(0) joins the graph only after ``free_calibration``."""
     scene = make_scene(duration=4.0, seed=1)
-    params = BackendParams(calibrate_camera=True)
-    be = VioBackend(scene.imu, MEMS, K, R_BODY_CAM, P_BODY_CAM, params)
-    state0 = KeyframeState(
-        int(scene.frames_t_ns[0]),
-        scene.R_world_body[0],
-        scene.p_world_body[0],
-        np.zeros(3),
-        np.zeros(3),
-        np.zeros(3),
-    )
-    be.initialize(int(scene.frames_t_ns[0]), state0, stationary=True)
+    be = start_backend(scene, BackendParams(calibrate_camera=True))
     frames = list(zip(scene.frames_t_ns[1:], scene.observations[1:], strict=True))
     for t, (ids, uv) in frames[:20]:
         be.add_keyframe(int(t), ids, uv)
