@@ -73,6 +73,8 @@ def test_stopping_early_ends_the_thread():
         list(prefetch(lambda i: None, range(2), depth=0))
 
 
+# The clip starts moving, so the initialization warns; that is not what this test is about.
+@pytest.mark.filterwarnings("ignore:.*moves during initialization:UserWarning")
 def test_a_vio_run_stops_at_a_frame_that_cannot_be_decoded():
     # Through the pipeline: the decoder thread's error reaches the caller of run_vio unchanged.
     import dataclasses

@@ -6,6 +6,8 @@ and the timing are in bench/vio.py.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from vimu.eval.metrics import evaluate
 from vimu.eval.trajectory import to_evo
 from vimu.fusion.array import UnobservableWarning
 from vimu.vio.config import resolve
+from vimu.vio.health import VisionHealthWarning
 from vimu.vio.imu_source import VirtualImu
 from vimu.vio.pipeline import run_vio
 
@@ -41,8 +44,13 @@ def test_moving_start_is_detected_from_the_images():
     seq = synthesize(SynthConfig(preset="hallway", duration_s=14.0, seed=1)).sequence
     with pytest.warns(UnobservableWarning, match="angular acceleration about axis"):  # a flat array
         source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3"], "calibration")
-    with pytest.warns(UserWarning, match="moves during initialization"):
-        result = run_vio(seq, source, start_s=6.0, duration_s=3.0, progress=False)
+    # pytest.warns re-emits the warnings it did not match: the vision-health one lands here.
+    with warnings.catch_warnings(record=True) as rest:
+        warnings.simplefilter("always")
+        with pytest.warns(UserWarning, match="moves during initialization"):
+            result = run_vio(seq, source, start_s=6.0, duration_s=3.0, progress=False)
+    health_warned = any(issubclass(w.category, VisionHealthWarning) for w in rest)
+    assert health_warned == (result.vision.status != "vio")  # warned exactly when not VIO throughout
     assert not result.init["stationary"] and result.init["window_image_flow_px"] > 10.0
     assert result.init["method"] == "visual-inertial"  # the alignment, not the loose fallback
     assert np.linalg.norm(result.init["gyro_bias"]) > 0.01  # estimated while moving (true |b| ≈ 0.023 rad/s)
