@@ -392,11 +392,8 @@ class VioBackend:
         values.insert(V(i), state.v_world)
         values.insert(B(i), bias)
         keys = [X(i), V(i), B(i)]
-        if self._calib_on:
-            # The written calibration's spread; after a restart, centred on the estimate so far.
-            sigmas = gtsam.noiseModel.Diagonal.Sigmas(self._calib_sigma)
-            graph.add(gtsam.PriorFactorCal3_S2(K(0), self.K, sigmas))
-            values.insert(K(0), self.K)
+        if self._calib_on:  # after a restart, centred on the estimate so far
+            self._add_calibration(graph, values)
             keys.append(K(0))
         stamp = self._t(self.t_ns[i])
         timestamps = FixedLagSmootherKeyTimestampMap()
@@ -404,6 +401,11 @@ class VioBackend:
             timestamps.insert((key, stamp))
         self.smoother.update(graph, values, timestamps)
         self.estimate = self.smoother.calculateEstimate()
+
+    def _add_calibration(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+        """K(0) at the current calibration, with a prior of the written calibration's spread."""
+        graph.add(gtsam.PriorFactorCal3_S2(K(0), self.K, gtsam.noiseModel.Diagonal.Sigmas(self._calib_sigma)))
+        values.insert(K(0), self.K)
 
     def free_calibration(self) -> None:
         """Let the graph estimate the camera calibration from the next keyframe on (with
@@ -450,10 +452,7 @@ class VioBackend:
         stamp = self._t(t_ns)
         stamps = {X(i): stamp, V(i): stamp, B(i): stamp}
         if self._calib_pending:  # freed: K(0) joins the graph at its prior
-            graph.add(
-                gtsam.PriorFactorCal3_S2(K(0), self.K, gtsam.noiseModel.Diagonal.Sigmas(self._calib_sigma))
-            )
-            values.insert(K(0), self.K)
+            self._add_calibration(graph, values)
             self._calib_on, self._calib_pending = True, False
         if self._calib_on:
             stamps[K(0)] = stamp  # never marginalized: it is seen by the whole window
@@ -658,8 +657,9 @@ class VioBackend:
         if k != len(self.t_ns) - 1:
             self._kf_since_visual[k] = 0.0
         if not self._calib_on:
-            noise, K_, S = self.pixel_noise, self.K, self.src_P_cam
-            return gtsam.GenericProjectionFactorCal3_S2(z, noise, X(k), L(j), K_, S)
+            return gtsam.GenericProjectionFactorCal3_S2(
+                z, self.pixel_noise, X(k), L(j), self.K, self.src_P_cam
+            )
         if k not in self._cams:
             # C(k) rigidly tied to X(k) (σ 1e-4: the extrinsic is not estimated here).
             pose = values.atPose3(X(k)) if values.exists(X(k)) else self.estimate.atPose3(X(k))
