@@ -3,10 +3,11 @@
     python bench/sweep.py                      # 12 dead-reckoning runs on simulated 20 s drives
     python bench/sweep.py --vio --runs 8       # VIO runs on a rendered 15 s hallway (slower)
 
-The same runs are executed twice, each time into a fresh output folder (nothing skipped), first
-with ``--workers 1`` then ``--workers 2``; the datasets are made beforehand, so only the
-runs are timed (cluster start-up included, as a user sees it). Prints runs/hour for both and
-their ratio, and writes ``OUT/bench_sweep.json``.
+The same runs are executed three times, each time into a fresh output folder (nothing skipped):
+1 worker and 2 workers with runs forked from a warm process (``vimu sweep``'s way), then 2
+workers starting each run's process afresh; the datasets are made beforehand, so only the runs
+are timed (cluster start-up included, as a user sees it). Prints runs/hour for each, the ratios
+2 workers / 1 and forked / fresh, and writes ``OUT/bench_sweep.json``.
 """
 
 from __future__ import annotations
@@ -65,24 +66,27 @@ def main_bench() -> int:
     seeds = max(1, args.runs // n_sources)
     data = datasets(args.out / "data", args.vio, seeds)
     doc = sweep_doc(data, n_sources)
-    report = {"runs": seeds * n_sources, "kind": "vio" if args.vio else "dead reckoning", "workers": {}}
-    for workers in (1, 2):
-        out = args.out / f"workers{workers}-{time.time_ns()}"
+    report = {"runs": seeds * n_sources, "kind": "vio" if args.vio else "dead reckoning", "sweeps": {}}
+    # (workers, runs forked from a warm process): 1 against 2 workers, then forked against fresh.
+    for workers, forked in ((1, True), (2, True), (2, False)):
+        name = f"{workers} worker(s), {'forked' if forked else 'fresh processes'}"
+        out = args.out / f"workers{workers}-{'forked' if forked else 'fresh'}-{time.time_ns()}"
         p = plan(doc, out, resolve_config, source="bench")
         t0 = time.perf_counter()
-        outcome = run_sweep(p, out, command=CHILD_COMMAND, workers=workers, progress=False)
+        outcome = run_sweep(
+            p, out, command=CHILD_COMMAND, fork_server=forked, workers=workers, progress=False
+        )
         wall = time.perf_counter() - t0
         if outcome.failed:
             raise SystemExit(f"{len(outcome.failed)} runs failed in {out}")
-        report["workers"][workers] = {"wall_s": wall, "runs_per_hour": len(p.runs) / wall * 3600.0}
-        print(
-            f"{workers} worker(s): {len(p.runs)} runs in {wall:.1f} s = "
-            f"{report['workers'][workers]['runs_per_hour']:.0f} runs/h",
-            flush=True,
-        )
-    ratio = report["workers"][2]["runs_per_hour"] / report["workers"][1]["runs_per_hour"]
-    report["ratio_2_over_1"] = ratio
-    print(f"runs/hour, 2 workers / 1 worker: {ratio:.2f}")
+        rate = len(p.runs) / wall * 3600.0
+        report["sweeps"][name] = {"workers": workers, "forked": forked, "wall_s": wall, "runs_per_hour": rate}
+        print(f"{name}: {len(p.runs)} runs in {wall:.1f} s = {rate:.0f} runs/h", flush=True)
+    rates = [v["runs_per_hour"] for v in report["sweeps"].values()]
+    report["ratio_2_over_1"] = rates[1] / rates[0]
+    report["ratio_forked_over_fresh"] = rates[1] / rates[2]
+    print(f"runs/hour, 2 workers / 1 worker (forked): {report['ratio_2_over_1']:.2f}")
+    print(f"runs/hour, forked / fresh processes (2 workers): {report['ratio_forked_over_fresh']:.2f}")
     (args.out / "bench_sweep.json").write_text(json.dumps(report, indent=2))
     print(f"wrote {args.out / 'bench_sweep.json'}")
     return 0

@@ -6,13 +6,14 @@ Layout of the output folder::
     OUT/runs/<run_id>/       one run folder (vimu run's files, eval.json, result.json)
     OUT/cache/synth-<hash>/  synthetic sequences, generated once per settings and seed
 
-Each run executes in a child process of its Dask worker (``child_command + [RUN_DIR]``), so a
-run that crashes (a segfault in a native library, an ``os._exit``) or exceeds its timeout
-kills only that process; the worker records it failed with the tail of its stderr. The child
-limits its own address space (``memory_limit``); the workers' memory is bounded by Dask's
-``memory_limit``. A run writes into ``runs/<run_id>.tmp-*`` and is renamed into place when it
-is finished, so a sweep killed midway leaves no half-written run that looks finished:
-re-running it skips every run whose ``result.json`` says ``done`` and executes the others.
+Each run executes in a child process of its Dask worker (``child_command + [RUN_DIR]``, or forked
+from a warm process that has the imports done, ``vimu.eval.forkserver``), so a run that crashes
+(a segfault in a native library, an ``os._exit``) or exceeds its timeout kills only that process;
+the worker records it failed with the tail of its stderr. The child limits its own address space
+(``memory_limit``); the workers' memory is bounded by Dask's ``memory_limit``. A run writes into
+``runs/<run_id>.tmp-*`` and is renamed into place when it is finished, so a sweep killed midway
+leaves no half-written run that looks finished: re-running it skips every run whose
+``result.json`` says ``done`` and executes the others.
 
 With ``scheduler``, OUT must be on a filesystem every worker sees at the same path.
 """
@@ -34,6 +35,7 @@ from pathlib import Path
 
 from vimu.core.errors import VimuError
 from vimu.core.version import __version__
+from vimu.eval.forkserver import STDERR_FILE, STDOUT_FILE, RunLost, ServerGone, server_for
 from vimu.eval.sweep import PlannedRun, SweepPlan, synthetic_config
 
 RESULT_FILE = "result.json"
@@ -42,6 +44,8 @@ EVAL_FILE = "eval.json"
 INDEX_FILE = "sweep.json"
 STDERR_TAIL_LINES = 20
 DEFAULT_WORKER_MEMORY = "2GiB"
+#: What the index copies from a run's result.json ("process": forked or fresh).
+RESULT_KEYS = ("returncode", "error", "stderr_tail", "seconds", "process")
 
 
 @dataclass(frozen=True)
@@ -87,7 +91,7 @@ def status_records(plan: SweepPlan, out: Path) -> dict[str, dict]:
             "n_imus": r.n_imus,
             "folder": f"runs/{r.run_id}",
             "status": result.get("status", "pending"),
-            **{k: result[k] for k in ("returncode", "error", "stderr_tail", "seconds") if k in result},
+            **{k: result[k] for k in RESULT_KEYS if k in result},
         }
     return records
 
@@ -169,16 +173,16 @@ def execute_run(task: dict, *_dependencies) -> dict:
         "MPLBACKEND": "Agg",
     }
     wall = time.perf_counter()
-    with open(tmp / "stdout.txt", "wb") as so, open(tmp / "stderr.txt", "wb") as se:
-        proc = subprocess.Popen(
-            [*task["command"], str(tmp)], stdout=so, stderr=se, stdin=subprocess.DEVNULL, env=env
-        )
-        try:
-            code: int | None = proc.wait(timeout=float(task["timeout_s"]))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            code = None
+    timeout_s = float(task["timeout_s"])
+    lost = None
+    server = server_for(task["command"], env, task["out"]) if task.get("fork_server") else None
+    process = "forked" if server else "fresh"
+    try:
+        code = server.run(tmp, timeout_s) if server else _fresh_process(task["command"], tmp, env, timeout_s)
+    except ServerGone:  # before the fork: this run in a process of its own after all
+        process, code = "fresh", _fresh_process(task["command"], tmp, env, timeout_s)
+    except RunLost as err:
+        code, lost = 1, f"the fork server exited during the run ({err})"
     seconds = time.perf_counter() - wall
     ok = code == 0 and (tmp / EVAL_FILE).is_file()
     result = {
@@ -186,12 +190,13 @@ def execute_run(task: dict, *_dependencies) -> dict:
         "status": "done" if ok else "failed",
         "returncode": code,
         "seconds": seconds,
+        "process": process,
     }
     if not ok:
-        why = _exit_text(code) if code != 0 else f"exit code 0 but no {EVAL_FILE}"
+        why = lost or (_exit_text(code) if code != 0 else f"exit code 0 but no {EVAL_FILE}")
         if code is None:
-            why += f" after {float(task['timeout_s']):g} s"
-        tail = _tail(tmp / "stderr.txt")
+            why += f" after {timeout_s:g} s"
+        tail = _tail(tmp / STDERR_FILE)
         last = tail.splitlines()[-1].strip() if tail else ""
         result["error"] = f"{why}: {last[:300]}" if last else why
         result["stderr_tail"] = tail
@@ -200,6 +205,20 @@ def execute_run(task: dict, *_dependencies) -> dict:
         shutil.rmtree(final)
     os.replace(tmp, final)
     return result
+
+
+def _fresh_process(command: Sequence[str], folder: Path, env: dict, timeout_s: float) -> int | None:
+    """``command + [folder]`` in a new process: its exit code, None if killed at the timeout."""
+    with open(folder / STDOUT_FILE, "wb") as so, open(folder / STDERR_FILE, "wb") as se:
+        proc = subprocess.Popen(
+            [*command, str(folder)], stdout=so, stderr=se, stdin=subprocess.DEVNULL, env=env
+        )
+        try:
+            return proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            return None
 
 
 def _clean_stale(out: Path) -> None:
@@ -211,7 +230,7 @@ def _clean_stale(out: Path) -> None:
                 shutil.rmtree(p, ignore_errors=True)
 
 
-def _task(plan: SweepPlan, run: PlannedRun, out: Path, command: Sequence[str]) -> dict:
+def _task(plan: SweepPlan, run: PlannedRun, out: Path, command: Sequence[str], fork_server: bool) -> dict:
     spec = {
         "run_id": run.run_id,
         "label": run.label,
@@ -227,6 +246,7 @@ def _task(plan: SweepPlan, run: PlannedRun, out: Path, command: Sequence[str]) -
         "run_id": run.run_id,
         "spec": spec,
         "command": list(command),
+        "fork_server": fork_server,
         "timeout_s": plan.timeout_s,
     }
 
@@ -236,6 +256,7 @@ def run_sweep(
     out: str | os.PathLike,
     *,
     command: Sequence[str],
+    fork_server: bool = False,
     workers: int = 2,
     scheduler: str | None = None,
     worker_memory: str = DEFAULT_WORKER_MEMORY,
@@ -243,7 +264,10 @@ def run_sweep(
     on_start: Callable[[int, int], None] | None = None,
 ) -> SweepOutcome:
     """Execute every run of ``plan`` not yet done, on a local cluster of ``workers`` processes
-    or on the Dask scheduler at ``scheduler``; keep ``OUT/sweep.json`` up to date."""
+    or on the Dask scheduler at ``scheduler``; keep ``OUT/sweep.json`` up to date.
+
+    ``command + [RUN_DIR]`` runs one run; with ``fork_server``, ``command`` also serves
+    (``vimu.eval.forkserver``) and each worker forks its runs from one warm process."""
     from distributed import Client, LocalCluster, as_completed
     from tqdm import tqdm
 
@@ -255,7 +279,7 @@ def run_sweep(
     todo = [r for r in plan.runs if records[r.run_id]["status"] != "done"]
     for r in todo:
         records[r.run_id]["status"] = "pending"
-        for k in ("returncode", "error", "stderr_tail", "seconds"):
+        for k in RESULT_KEYS:
             records[r.run_id].pop(k, None)
     write_index(plan, out, records)
     if on_start:
@@ -301,7 +325,11 @@ def run_sweep(
         for r in todo:
             deps = [synth_futures[r.dataset.fingerprint]] if r.dataset.fingerprint in synth_futures else []
             fut = client.submit(
-                execute_run, _task(plan, r, out, command), *deps, key=f"run-{r.run_id}", pure=False
+                execute_run,
+                _task(plan, r, out, command, fork_server),
+                *deps,
+                key=f"run-{r.run_id}",
+                pure=False,
             )
             futures[fut] = r.run_id
         bar = tqdm(total=len(todo), desc="runs", unit="run", disable=not progress)
@@ -313,7 +341,7 @@ def run_sweep(
                 result = {"status": "failed", "error": f"{type(err).__name__}: {err}"}
             rec = records[run_id]
             rec["status"] = result.get("status", "failed")
-            for k in ("returncode", "error", "stderr_tail", "seconds"):
+            for k in RESULT_KEYS:
                 if k in result:
                     rec[k] = result[k]
             (executed if rec["status"] == "done" else failed).append(run_id)

@@ -4,6 +4,7 @@ simulated drives, so each costs seconds."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -56,38 +57,36 @@ def _free_port() -> int:
 
 @pytest.fixture
 def dask_cluster():
-    """A `dask scheduler` and two `dask worker` processes on 127.0.0.1, stopped afterwards."""
+    """A `dask scheduler` and two `dask worker` processes on 127.0.0.1, each in a process group
+    of its own that is killed afterwards (nanny, worker and the runs' fork servers at once)."""
     from distributed import Client
 
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     dask = [str(Path(sys.executable).with_name("dask"))]
+    quiet = {
+        "env": ENV,
+        "stdout": subprocess.DEVNULL,
+        "stderr": subprocess.DEVNULL,
+        "start_new_session": True,
+    }
     procs = [
         subprocess.Popen(
-            [*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-            env=ENV,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
+            [*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], **quiet
         )
     ]
     try:
         for _ in range(2):
             worker = [*dask, "worker", address, "--nthreads", "1", "--memory-limit", "2GiB", "--no-dashboard"]
-            procs.append(
-                subprocess.Popen(worker, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            )
+            procs.append(subprocess.Popen(worker, **quiet))
         with Client(address, timeout="60s") as client:
             client.wait_for_workers(2, timeout=120)
         yield address
     finally:
         for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
 
 
 def _index(out: Path) -> dict:
@@ -118,6 +117,8 @@ def test_sweep_on_scheduler_matches_local_cluster_and_resumes_after_kill(
     assert code == 0, err[-2000:]
     assert "12 runs: 0 done, 12 to run" in out
     assert len(_done(remote)) == 12
+    # Each run in a process of its own, forked from the worker's warm fork server.
+    assert {r["process"] for r in _index(remote)["runs"]} == {"forked"}
 
     # The same sweep on the default local cluster, killed (whole process group) midway.
     local = tmp_path / "local"

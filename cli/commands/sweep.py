@@ -18,6 +18,16 @@ from vimu.terminal import WIDTH, add_wide
 #: The child process a worker starts for one run (the run folder is appended): this module run
 #: as a script, which imports only what one run needs (not every command's dependencies).
 CHILD_COMMAND = [sys.executable, "-m", "vimu.commands.sweep"]
+#: What :func:`child` imports as a run goes, imported once by each worker's fork server
+#: (``CHILD_COMMAND + ["--serve"]``, ``vimu.eval.forkserver``) before it forks the runs.
+RUN_MODULES = (
+    "vimu.eval.aggregate",
+    "vimu.eval.sweep_perturb",
+    "vimu.runs",
+    "vimu.vio.config",
+    "vimu.vio.pipeline",
+    "vimu.datasets.load",
+)
 
 
 def register(subparsers) -> None:
@@ -94,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
         p,
         out,
         command=CHILD_COMMAND,
+        fork_server=True,
         workers=args.workers,
         scheduler=args.scheduler,
         worker_memory=args.worker_memory,
@@ -166,12 +177,21 @@ def child(run_dir: Path) -> int:
     return 0
 
 
-if __name__ == "__main__":  # one run inside a worker: CHILD_COMMAND + [RUN_DIR]
+def run_folder(run_dir: Path) -> int:
+    """:func:`child` as a process's whole work: a VimuError is a message and exit code 2."""
     import warnings
 
     warnings.simplefilter("ignore")
     try:
-        sys.exit(child(Path(sys.argv[1])))
+        return child(run_dir)
     except VimuError as err:
         print(f"vimu sweep: run failed: {err}", file=sys.stderr)
-        sys.exit(2)
+        return 2
+
+
+if __name__ == "__main__":  # inside a worker: CHILD_COMMAND + [RUN_DIR], or + [--serve]
+    from vimu.eval.forkserver import SERVE_FLAG, serve
+
+    if sys.argv[1:] == [SERVE_FLAG]:
+        sys.exit(serve(run_folder, RUN_MODULES))
+    sys.exit(run_folder(Path(sys.argv[1])))
