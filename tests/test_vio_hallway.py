@@ -1,7 +1,7 @@
 """Acceptance on the rendered synthetic hallway: 60 s, >= 40 m, five MEMS IMUs, 20 Hz camera.
 
-One run (the virtual IMU) keeps the suite fast; the side-by-side over seeds, the blackout
-and the timing are in bench/vio.py.
+One run (the virtual IMU) keeps the suite fast; it is also the clean run of the vision-health
+checks. The side-by-side over seeds, the blackout and the timing are in bench/vio.py.
 """
 
 from __future__ import annotations
@@ -29,7 +29,9 @@ def test_virtual_imu_vio_within_half_a_percent_of_the_path():
     config = resolve({"dataset": {"path": "synthetic"}, "imu_source": {"virtual": ["imu1", "imu2"]}})
     with pytest.warns(UnobservableWarning, match="angular acceleration about axis"):  # a flat array
         source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration")
-    result = run_vio(seq, source, progress=False, **config.vio_kwargs())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", VisionHealthWarning)  # a clean run: no vision-health warning
+        result = run_vio(seq, source, progress=False, **config.vio_kwargs())
     gt, est = to_evo(seq.ground_truth), to_evo(result.trajectory)
     m = evaluate(gt, est, label="virtual", alignment="se3").metrics
     assert m.gt_path_length_m >= 40.0
@@ -37,6 +39,10 @@ def test_virtual_imu_vio_within_half_a_percent_of_the_path():
     assert m.ate_rmse_pct_of_path <= 0.5, m.ape_trans_m
     assert result.stats["smoother_resets"] == 0
     assert result.stats["zero_velocity_keyframes"] >= 1  # the still start (1 s of it initializes)
+    # Vision health of a clean run (the blacked-out one is in test_vio_health.py).
+    v = result.vision
+    assert v.status == "vio" and v.smoother_resets == 0 and v.reinitializations == 0
+    assert v.visual_fraction >= 0.85 and v.imu_only_fraction <= 0.1 and v.landmarks_median >= 30
 
 
 def test_moving_start_is_detected_from_the_images():

@@ -1,13 +1,11 @@
 """Vision health: a run says how much of it the camera supported, and never passes IMU-only
-output off as VIO (status, warning, run.json's `vision` block, `vimu run --strict`)."""
+output off as VIO (status, warning, run.json's `vision` block, `vimu run --strict`). The clean
+run's health is asserted on the 60 s hallway run (test_vio_hallway.py)."""
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
-from conftest import render_frames_once
 
 from vimu.datasets.synth.sequence import SynthConfig, synthesize
 from vimu.fusion.array import UnobservableWarning
@@ -45,21 +43,9 @@ def test_status_from_keyframe_records():
 @pytest.fixture(scope="module")
 def hallway():
     seq = synthesize(SynthConfig(preset="hallway", duration_s=24.0, seed=0)).sequence
-    render_frames_once(seq)  # both runs read the same frames
     with pytest.warns(UnobservableWarning):  # a flat array
         source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration")
     return seq, source, resolve({"dataset": {"path": "-"}, "imu_source": {"virtual": ["imu1", "imu2"]}})
-
-
-@pytest.mark.slow
-def test_clean_run_is_vio_without_warning(hallway):
-    seq, source, config = hallway
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", VisionHealthWarning)
-        result = run_vio(seq, source, progress=False, **config.vio_kwargs())
-    v = result.vision
-    assert v.status == "vio" and v.smoother_resets == 0 and v.reinitializations == 0
-    assert v.visual_fraction >= 0.85 and v.imu_only_fraction <= 0.1 and v.landmarks_median >= 30
 
 
 @pytest.mark.slow
