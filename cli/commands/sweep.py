@@ -27,6 +27,7 @@ RUN_MODULES = (
     "vimu.vio.config",
     "vimu.vio.pipeline",
     "vimu.datasets.load",
+    "vimu.eval.metrics",
 )
 
 
