@@ -29,7 +29,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.signal import correlate, correlation_lags
 from scipy.spatial.transform import Rotation
 
 from vimu.core.errors import VimuError
@@ -143,6 +142,10 @@ def _masked_pearson(x: np.ndarray, mx: np.ndarray, y: np.ndarray, my: np.ndarray
     """
     fx, fy = mx.astype(float), my.astype(float)
     x, y = np.where(mx, x, 0.0), np.where(my, y, 0.0)
+
+    # Imported here: scipy.signal takes ~0.6 s to load, which every process importing this
+    # module (each command, each sweep run) would pay for a step few of them take.
+    from scipy.signal import correlate, correlation_lags
 
     def c(a, b):  # Σ_i b_i a_{i+k}
         return correlate(a, b, mode="full", method="fft")

@@ -7,7 +7,6 @@ scale). Pure numpy/scipy.
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
 from vimu.core.errors import VimuError
@@ -88,6 +87,8 @@ def lowpass(values: np.ndarray, rate_hz: float, cutoff_hz: float, *, order: int 
         raise VimuError(f"cutoff {cutoff_hz} Hz must lie in (0, {rate_hz / 2}) Hz", source="lowpass")
     if not np.all(np.isfinite(values)):
         raise VimuError("values contain NaN; fill gaps before filtering", source="lowpass")
+    from scipy.signal import butter, sosfiltfilt  # here: scipy.signal takes ~0.6 s to load
+
     sos = butter(order, cutoff_hz, fs=rate_hz, output="sos")
     padlen = min(3 * (2 * len(sos) + 1), values.shape[0] - 1)
     return sosfiltfilt(sos, values, axis=0, padlen=padlen)

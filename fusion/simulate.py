@@ -47,7 +47,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
@@ -267,6 +266,8 @@ class _ErrorState:
         bias = walk
         sig = nz.gauss_markov_sigma
         if np.any(sig > 0):
+            from scipy.signal import lfilter  # here: scipy.signal takes ~0.6 s to load
+
             drive = self.rngs["gm"].standard_normal((n, 3)) * (sig * np.sqrt(1.0 - self.phi**2))
             gm, _ = lfilter([1.0], [1.0, -self.phi], drive, axis=0, zi=(self.phi * self.gm_prev)[None, :])
             self.gm_prev = gm[-1].copy()
