@@ -69,7 +69,8 @@ def main() -> None:
             events = [(e["t_ns"], e["imu"], e["sensor"]) for e in fd["events"]]
             print(f"{name}: FDIR events {json.dumps(events)}")
     gt = data / "mav0" / "state_groundtruth_estimate0" / "groundtruth_tum.txt"
-    report = evaluate_runs(str(gt), [str(d) for d in dirs], str(args.out / "report"))
+    # SE(3), as docs/fdir.md's table: the comparison is of the fault's effect, all six DoF.
+    report = evaluate_runs(str(gt), [str(d) for d in dirs], str(args.out / "report"), align="se3")
     print(report.table)
     metrics = json.loads(Path(report.files.metrics_json).read_text())
     print(json.dumps(metrics, indent=1)[:3000])
