@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import gtsam
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -16,7 +17,7 @@ from scipy.spatial.transform import Rotation
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuSamples, NoiseDensities
 from vimu.vio.backend import BackendParams, KeyframeState, VioBackend
-from vimu.vio.preintegration import imu_intervals
+from vimu.vio.preintegration import imu_intervals, imu_params, preintegrate
 
 G = 9.81
 # Forward-looking camera: cam z = body x, cam x = −body y, cam y = −body z.
@@ -181,7 +182,27 @@ def test_imu_intervals_cover_span_exactly():
     gyro, _, dt = imu_intervals(s, 5, 32)
     assert dt.sum() == pytest.approx(27e-9)
     np.testing.assert_allclose(dt, [5e-9, 10e-9, 10e-9, 2e-9])
-    np.testing.assert_allclose(gyro[:, 0], [0.0, 3.0, 6.0, 9.0])  # zero-order hold
+    # Each piece holds the signal at its midpoint, on the line between the samples around it.
+    np.testing.assert_allclose(gyro[:, 0], [2.25, 4.5, 7.5, 9.3])
+
+
+def test_a_steady_angular_acceleration_integrates_without_a_half_sample_lag():
+    """A 105 Hz gyro turning ever faster about z: the midpoint hold integrates the rate exactly;
+    holding the latest sample would come out late by half a period, ω̇·T·Δt/2 = 0.012 rad here."""
+    rate_hz, alpha, omega0, T = 105.0, 5.0, 0.3, 0.5  # Hz, rad/s², rad/s, s
+    t = np.round(np.arange(int(T * rate_hz) + 3) * 1e9 / rate_hz).astype(np.int64)
+    omega = omega0 + alpha * t * 1e-9
+    gyro = np.column_stack([np.zeros_like(omega), np.zeros_like(omega), omega])
+    s = ImuSamples(t, gyro, np.tile([0.0, 0.0, 9.81], (len(t), 1)))
+    t1 = int(T * 1e9)
+    pim = preintegrate(imu_params(), s, 0, t1, gtsam.imuBias.ConstantBias())
+    angle = pim.deltaRij().ypr()[0]
+    truth = omega0 * T + 0.5 * alpha * T**2
+    assert angle == pytest.approx(truth, abs=1e-9)
+    # The latest sample held over [0, T] instead: the premise, that the lag matters here.
+    on = t[:-1] < t1
+    held = np.sum(omega[:-1][on] * (np.minimum(t[1:][on], t1) - t[:-1][on]) * 1e-9)
+    assert truth - held == pytest.approx(alpha * T / rate_hz / 2, rel=0.1)
 
 
 def test_noise_free_imu_only_prediction_is_exact():
@@ -191,7 +212,7 @@ def test_noise_free_imu_only_prediction_is_exact():
     scene.observations = [(np.zeros(0, np.int64), np.zeros((0, 2)))] * len(scene.observations)
     be = run_backend(scene, BackendParams(zero_velocity=False), imu=exact)
     err = np.linalg.norm(np.array([s.p_world_src for s in be.states]) - scene.p_world_body, axis=1)
-    assert err.max() < 0.02  # 4 s of motion: zero-order hold at 200 Hz only
+    assert err.max() < 0.003  # 4 s of motion at 200 Hz: 2.0 mm (3.9 mm holding the latest sample)
     assert be.stats["imu_only_keyframes"] == len(scene.frames_t_ns) - 1
 
 

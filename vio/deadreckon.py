@@ -22,7 +22,7 @@ from vimu.core.constants import GRAVITY
 from vimu.core.errors import VimuError
 from vimu.core.sequence import PoseTrajectory
 from vimu.core.types import ImuSamples
-from vimu.vio.preintegration import imu_params
+from vimu.vio.preintegration import imu_params, imu_pieces
 
 # A window counts as stationary when the means of its fifths agree within these per axis:
 # vibration (a MAV's rotors, a robot's motors) averages out, rotation and acceleration do not.
@@ -140,19 +140,21 @@ def dead_reckon(
     start = gtsam.NavState(
         gtsam.Rot3(np.asarray(R_world_src, float)), np.asarray(p_world_src, float), v_world
     )
-    gyro, accel = samples.gyro[sel], samples.accel[sel]
+    starts, gyro, accel, dt = imu_pieces(samples, int(t[0]), int(t[-1]))
     step = int(round(1e9 / out_rate_hz))
     next_out = t[0]
     stamps, poses, vels = [], [], []
-    # GTSAM integrates one sample per call: this loop is the integrator itself.
-    for k in range(t.size):
-        if t[k] >= next_out or k == t.size - 1:
+    # GTSAM integrates one piece per call: this loop is the integrator itself. A pose is taken
+    # at the start of a piece once per output step, and at the end.
+    for k in range(starts.size + 1):
+        t_k = starts[k] if k < starts.size else t[-1]
+        if t_k >= next_out or k == starts.size:
             nav = pim.predict(start, bias) if k else start
-            stamps.append(t[k])
+            stamps.append(t_k)
             poses.append(nav.pose())
             vels.append(nav.velocity())
-            next_out = t[k] + step
-        if k < t.size - 1:
+            next_out = t_k + step
+        if k < starts.size:
             pim.integrateMeasurement(accel[k], gyro[k], dt[k])
     q = np.array([Rotation.from_matrix(p.rotation().matrix()).as_quat() for p in poses])
     p = np.array([pp.translation() for pp in poses])

@@ -3,7 +3,7 @@
 The back end (``CombinedImuFactor`` between keyframes), the visual–inertial alignment
 (``ImuFactor`` between its frames) and dead reckoning (one preintegration from the start) all
 build their parameters and integrate here, so the densities, the gravity convention
-(``MakeSharedU``: world Z up) and the zero-order hold of the samples are the same for all.
+(``MakeSharedU``: world Z up) and the midpoint hold of the samples are the same for all.
 
 Densities are continuous-time (CONVENTIONS: noise); GTSAM takes their squares as
 covariances. ``noise_used`` is what the factors integrate with: an explicit inflation times
@@ -65,10 +65,22 @@ def imu_params(
 
 
 def imu_intervals(samples: ImuSamples, t0_ns: int, t1_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Zero-order-hold pieces of the IMU signal covering exactly ``[t0_ns, t1_ns]``.
+    """gyro (m, 3) rad/s, accel (m, 3) m/s², dt (m,) s of :func:`imu_pieces`."""
+    return imu_pieces(samples, t0_ns, t1_ns)[1:]
 
-    Returns gyro (m, 3) rad/s, accel (m, 3) m/s² and dt (m,) s: each piece holds the latest
-    sample at or before its start (the first piece uses the sample before ``t0_ns`` if any).
+
+def imu_pieces(
+    samples: ImuSamples, t0_ns: int, t1_ns: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pieces of the IMU signal covering exactly ``[t0_ns, t1_ns]``, one per sample interval.
+
+    Returns start stamps (m,) int64 ns, gyro (m, 3) rad/s, accel (m, 3) m/s² and dt (m,) s,
+    each piece lasting dt from its start. Each piece holds the signal
+    interpolated linearly between the samples around it, at the piece's midpoint: for a whole
+    interval the mean of its two samples (the midpoint rule, as VINS-Mono integrates). Holding
+    the latest sample instead (zero-order hold) integrates the signal half a sample period late,
+    4.8 ms at 105 Hz, which in a hand-held turn is a rotation error a camera sees. The first piece
+    starts from the sample before ``t0_ns`` if any; after the last sample the signal is held.
     """
     t = samples.t_ns
     lo = int(np.searchsorted(t, t0_ns, side="right")) - 1
@@ -79,7 +91,17 @@ def imu_intervals(samples: ImuSamples, t0_ns: int, t1_ns: int) -> tuple[np.ndarr
     ends = np.append(starts[1:], t1_ns)
     dt = (ends - starts) * 1e-9
     keep = dt > 0
-    return samples.gyro[idx][keep], samples.accel[idx][keep], dt[keep]
+    idx, starts, ends, dt = idx[keep], starts[keep], ends[keep], dt[keep]
+    nxt = np.minimum(idx + 1, len(t) - 1)
+    span = (t[nxt] - t[idx]).astype(float)
+    # Fraction of the way from sample idx to the next at the piece's midpoint (0 past the end).
+    frac = np.divide(0.5 * (starts + ends) - t[idx], span, out=np.zeros(len(idx)), where=span > 0)
+    frac = np.clip(frac, 0.0, 1.0)[:, None]
+
+    def at_midpoints(x: np.ndarray) -> np.ndarray:
+        return x[idx] + frac * (x[nxt] - x[idx])
+
+    return starts, at_midpoints(samples.gyro), at_midpoints(samples.accel), dt
 
 
 def integrate(pim, gyro: np.ndarray, accel: np.ndarray, dt: np.ndarray):
