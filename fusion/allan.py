@@ -29,7 +29,7 @@ from typing import Literal
 import numpy as np
 
 from vimu.core.errors import VimuError
-from vimu.fusion.edf import edf_greenhall
+from vimu.fusion.edf import chi2_ppf, edf_greenhall
 
 ONE_SIGMA = 0.6826894921370859  # erf(1/√2): the default ±1σ confidence level
 DEFAULT_JITTER_TOLERANCE = 0.05  # max |Δt − τ0| / τ0 before a record counts as non-uniform
@@ -664,13 +664,9 @@ def chi2_interval(adev: np.ndarray, edf: np.ndarray, confidence: float) -> tuple
     """Chi-square bounds of an Allan deviation with ``edf`` degrees of freedom (SP 1065 eq. 45)."""
     if not 0 < confidence < 1:
         raise VimuError(f"confidence must be in (0, 1), got {confidence}", field="confidence")
-    # Imported here: scipy.stats takes ~0.4 s to load, and every VIO or sweep run imports
-    # this module without needing it.
-    from scipy import stats
-
     tail = (1 - confidence) / 2
-    low = adev * np.sqrt(edf / stats.chi2.ppf(1 - tail, edf))
-    high = adev * np.sqrt(edf / stats.chi2.ppf(tail, edf))
+    low = adev * np.sqrt(edf / chi2_ppf(1 - tail, edf))
+    high = adev * np.sqrt(edf / chi2_ppf(tail, edf))
     return low, high
 
 

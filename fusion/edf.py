@@ -36,6 +36,7 @@ from math import comb
 from typing import Literal
 
 import numpy as np
+from scipy import special
 
 from vimu.core.errors import VimuError
 
@@ -237,3 +238,10 @@ def edf_greenhall(
             int(value), pairs[1, sel], int(n_phase), d, overlapping, modified, phase == "sampled"
         )
     return (1.0 / inv)[inverse.ravel()].reshape(a.shape)
+
+
+def chi2_ppf(q: np.ndarray | float, df: np.ndarray | float) -> np.ndarray:
+    """Quantile ``q`` of the chi-square distribution with ``df`` degrees of freedom: what
+    ``scipy.stats.chi2.ppf`` computes (``2·gammaincinv(df/2, q)``), without loading
+    scipy.stats (~0.4 s), which every VIO or sweep run would otherwise import for nothing."""
+    return 2.0 * special.gammaincinv(np.asarray(df, float) / 2.0, q)

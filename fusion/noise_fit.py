@@ -41,6 +41,7 @@ from scipy import optimize
 from vimu.core.errors import VimuError
 from vimu.core.types import NoiseDensities
 from vimu.fusion.allan import AllanResult, chi2_interval
+from vimu.fusion.edf import chi2_ppf
 
 TERMS: tuple[str, ...] = ("quantization", "white", "bias_instability", "random_walk", "ramp")
 DEFAULT_TERMS: tuple[str, ...] = ("white", "bias_instability", "random_walk")
@@ -359,10 +360,8 @@ def _upper_bounds(avar_points: np.ndarray, edf: np.ndarray, A_all: np.ndarray) -
     by the tightest one-sided chi-square upper limit over the fitted points, each at level
     1 − 0.05/points (Bonferroni): the bound holds with ≥ 95 % confidence jointly, whether or not
     the term is identified (Kalibr and VIO need a number for an unresolved walk)."""
-    from scipy import stats  # ~0.4 s to load: only when a fit runs (see fusion.allan.chi2_interval)
-
     level = 0.05 / avar_points.size
-    upper_var = avar_points * edf / stats.chi2.ppf(level, edf)
+    upper_var = avar_points * edf / chi2_ppf(level, edf)
     return np.min(upper_var[:, None] / A_all, axis=0)
 
 

@@ -11,7 +11,7 @@ from allantools.ci import edf_greenhall as at_edf_greenhall
 from scipy import stats
 
 from vimu.core.errors import VimuError
-from vimu.fusion.edf import J_MAX, edf_greenhall
+from vimu.fusion.edf import J_MAX, chi2_ppf, edf_greenhall
 
 N_PHASE = (1_001, 100_001, 10_000_001)  # 1e3, 1e5, 1e7 samples + 1
 # allantools evaluates flicker-PM sx as F²·(second difference at step 1/F), which loses
@@ -221,3 +221,10 @@ def test_bad_input_names_the_field(kwargs, field):
     with pytest.raises(VimuError) as err:
         edf_greenhall(kwargs.pop("alpha"), kwargs.pop("m"), kwargs.pop("n_phase"), **kwargs)
     assert err.value.field == field
+
+
+def test_chi2_quantile_is_scipy_stats_to_the_bit():
+    df = np.array([0.7, 1.0, 2.5, 10.0, 123.4, 1e4])[:, None]
+    q = np.array([1e-6, 0.025, 0.16, 0.5, 0.84, 0.975])[None, :]
+    np.testing.assert_array_equal(chi2_ppf(q, df), stats.chi2.ppf(q, df))
+    assert chi2_ppf(0.5, 2.0) == pytest.approx(2 * np.log(2), rel=1e-12)  # median of chi2(2): 2 ln 2
