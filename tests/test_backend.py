@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuSamples, NoiseDensities
 from vimu.vio.backend import BackendParams, KeyframeState, VioBackend
-from vimu.vio.preintegration import imu_intervals
+from vimu.vio.preintegration import combined_params, imu_intervals, noise_used
 
 G = 9.81
 # Forward-looking camera: cam z = body x, cam x = −body y, cam y = −body z.
@@ -182,6 +182,17 @@ def test_imu_intervals_cover_span_exactly():
     assert dt.sum() == pytest.approx(27e-9)
     np.testing.assert_allclose(dt, [5e-9, 10e-9, 10e-9, 2e-9])
     np.testing.assert_allclose(gyro[:, 0], [0.0, 3.0, 6.0, 9.0])  # zero-order hold
+
+
+def test_accel_walk_floor_reaches_the_factors():
+    """The accelerometer-bias walk floor is what the factors integrate with, and only raises."""
+    assert noise_used(MEMS).accel_walk == MEMS.accel_walk  # 6.9e-4 is above the default floor
+    assert noise_used(MEMS, 2.0, accel_walk_floor=0.01).accel_walk == 0.01
+    assert noise_used(MEMS, 2.0, accel_walk_floor=0.01).accel_white == 2 * MEMS.accel_white
+    p = combined_params(MEMS, accel_walk_floor=0.01)
+    np.testing.assert_allclose(p.getBiasAccCovariance(), 1e-4 * np.eye(3), rtol=1e-12)
+    with pytest.raises(VimuError, match="accel_walk_floor"):
+        BackendParams(accel_walk_floor=0.0)
 
 
 def test_noise_free_imu_only_prediction_is_exact():
