@@ -18,7 +18,7 @@ With ``--vio``, two controls run `vimu run`'s defaults on the same images (as
 ``bench/vio_real.py``): ``truth-imu``, the source's samples replaced by the truth's specific
 force and rate plus the fitted biases and white noise at the source's own densities (what a
 rig consistent with the truth would give), and ``band-removed``, the real samples with the
-residual below ~1.5 Hz (Gaussian σ 0.1 s) taken out.
+residual below ~1.5 Hz (Gaussian σ 0.1 s; ``--cut`` for others) taken out.
 
     OPENBLAS_NUM_THREADS=1 python bench/semi_consistency.py /tmp/ugv1/seg0 /tmp/ugv2 [--vio]
 """
@@ -133,7 +133,15 @@ def run(config, seq, source) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", help="vimu synth --imu-from output folders")
-    ap.add_argument("--vio", action="store_true", help="also run the two VIO controls")
+    ap.add_argument("--vio", action="store_true", help="also run the VIO controls")
+    ap.add_argument(
+        "--cut",
+        type=float,
+        nargs="+",
+        default=[0.1],
+        metavar="S",
+        help="Gaussian σ [s] of the residual taken out for band-removed (default 0.1: below ~1.5 Hz)",
+    )
     args = ap.parse_args()
     spans = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
     print(
@@ -199,11 +207,13 @@ def main() -> None:
             acc[keep] = f_true + b_a + rng.normal(0.0, src.noise.accel_white * np.sqrt(rate), f_true.shape)
             gyr[keep] = w_true + b_g + rng.normal(0.0, src.noise.gyro_white * np.sqrt(rate), w_true.shape)
             truth = replace(src, samples=replace(s, accel=acc, gyro=gyr))
-            band = s.accel.copy()
+            controls = [("real", src), ("truth-imu", truth)]
             e = s.accel[keep] - f_true - b_a
-            band[keep] -= gaussian_filter1d(e, 0.1 * rate, axis=0, mode="nearest")
-            removed = replace(src, samples=replace(s, accel=band))
-            for label, source in (("real", src), ("truth-imu", truth), ("band-removed", removed)):
+            for cut in args.cut:
+                band = s.accel.copy()
+                band[keep] -= gaussian_filter1d(e, cut * rate, axis=0, mode="nearest")
+                controls.append((f"band-removed σ {cut:g} s", replace(src, samples=replace(s, accel=band))))
+            for label, source in controls:
                 print(f"| {folder} | {name} | {label} | {run(config, seq, source)} |", flush=True)
 
 
