@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuSamples, NoiseDensities
 from vimu.vio.backend import BackendParams, KeyframeState, VioBackend
-from vimu.vio.preintegration import combined_params, imu_intervals, imu_params, noise_used, preintegrate
+from vimu.vio.preintegration import imu_intervals, imu_params, preintegrate
 
 G = 9.81
 # Forward-looking camera: cam z = body x, cam x = −body y, cam y = −body z.
@@ -203,17 +203,6 @@ def test_a_steady_angular_acceleration_integrates_without_a_half_sample_lag():
     on = t[:-1] < t1
     held = np.sum(omega[:-1][on] * (np.minimum(t[1:][on], t1) - t[:-1][on]) * 1e-9)
     assert truth - held == pytest.approx(alpha * T / rate_hz / 2, rel=0.1)
-
-
-def test_accel_walk_floor_reaches_the_factors():
-    """The accelerometer-bias walk floor is what the factors integrate with, and only raises."""
-    assert noise_used(MEMS).accel_walk == MEMS.accel_walk  # 6.9e-4 is above the default floor
-    assert noise_used(MEMS, 2.0, accel_walk_floor=0.01).accel_walk == 0.01
-    assert noise_used(MEMS, 2.0, accel_walk_floor=0.01).accel_white == 2 * MEMS.accel_white
-    p = combined_params(MEMS, accel_walk_floor=0.01)
-    np.testing.assert_allclose(p.getBiasAccCovariance(), 1e-4 * np.eye(3), rtol=1e-12)
-    with pytest.raises(VimuError, match="accel_walk_floor"):
-        BackendParams(accel_walk_floor=0.0)
 
 
 def test_noise_free_imu_only_prediction_is_exact():

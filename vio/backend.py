@@ -55,7 +55,7 @@ from vimu.core.constants import GRAVITY
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuSamples, NoiseDensities
 from vimu.vio.landmarks import Track, gate_px, pnp, reprojection_px, triangulate
-from vimu.vio.preintegration import MIN_ACCEL_WALK, combined_params, imu_intervals, integrate, noise_used
+from vimu.vio.preintegration import combined_params, imu_intervals, integrate, noise_used
 
 
 @dataclass(frozen=True)
@@ -64,11 +64,6 @@ class BackendParams:
 
     lag_s: fixed-lag window, s. smoother: ``"incremental"`` (iSAM2) or ``"batch"``.
     noise_inflation: multiplies every IMU density (σ); covariances scale by its square.
-    accel_walk_floor: m/s³/√Hz, the least accelerometer-bias random walk the factors use.
-        Raise it (opt-in) for a vehicle whose accelerometers drift with the ride: on the
-        semi-synthetic MagPIE drives the five LSM6DSOX share a slow forward specific-force error
-        of ~0.07 m/s² rms that no constant bias explains (docs/vio.md), and 0.01 took the
-        virtual IMU on talbot_ugv_1's second segment from 31.8 % to 0.5 % of the path.
     integration_sigma: σ of GTSAM's position-integration noise (``integrationCovariance``
         = σ²·I), a small regularizer of the velocity → position step.
     pixel_sigma: px, isotropic measurement sigma. huber_k: Huber threshold in σ units.
@@ -126,7 +121,6 @@ class BackendParams:
     lag_s: float = 3.0
     smoother: str = "incremental"
     noise_inflation: float = 1.0
-    accel_walk_floor: float = MIN_ACCEL_WALK
     integration_sigma: float = 1e-4
     pixel_sigma: float = 1.0
     huber_k: float = 1.345
@@ -174,14 +168,7 @@ class BackendParams:
                 source="backend",
                 field="smoother",
             )
-        for name in (
-            "lag_s",
-            "noise_inflation",
-            "accel_walk_floor",
-            "pixel_sigma",
-            "huber_k",
-            "max_reproj_px",
-        ):
+        for name in ("lag_s", "noise_inflation", "pixel_sigma", "huber_k", "max_reproj_px"):
             if not getattr(self, name) > 0:
                 raise VimuError("must be positive", source="backend", field=name)
         if self.estimate_intrinsics and self.calibrate_camera:
@@ -261,7 +248,7 @@ class VioBackend:
         self.pim_params = self._pim_params(noise)
         # (t_ns, params) from t_ns on: the source's noise model after a change (FDIR exclusions).
         self.pim_schedule = [(int(t), self._pim_params(n)) for t, n in (noise_schedule or [])]
-        self.noise_used = noise_used(noise, self.params.noise_inflation, self.params.accel_walk_floor)
+        self.noise_used = noise_used(noise, self.params.noise_inflation)
         self.imu_rate_hz = float(1e9 / np.median(np.diff(imu.t_ns))) if len(imu) > 1 else 1.0
         K = np.asarray(K, dtype=float)
         self.K = gtsam.Cal3_S2(K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2])
@@ -310,9 +297,7 @@ class VioBackend:
 
     def _pim_params(self, noise: NoiseDensities) -> gtsam.PreintegrationCombinedParams:
         params = self.params
-        return combined_params(
-            noise, params.noise_inflation, params.integration_sigma, params.gravity, params.accel_walk_floor
-        )
+        return combined_params(noise, params.noise_inflation, params.integration_sigma, params.gravity)
 
     def _new_smoother(self) -> FixedLagSmoother:
         if self.params.smoother == "batch":

@@ -25,29 +25,22 @@ MIN_GYRO_WALK = 1e-5  # rad/s²/√Hz
 MIN_ACCEL_WALK = 1e-4  # m/s³/√Hz
 
 
-def noise_used(
-    noise: NoiseDensities, inflation: float = 1.0, accel_walk_floor: float = MIN_ACCEL_WALK
-) -> NoiseDensities:
-    """The densities the factors use: ``inflation`` × source densities, walks floored (the
-    accelerometer's at ``accel_walk_floor`` m/s³/√Hz)."""
+def noise_used(noise: NoiseDensities, inflation: float = 1.0) -> NoiseDensities:
+    """The densities the factors use: ``inflation`` × source densities, walks floored."""
     k = inflation
     return NoiseDensities(
         k * noise.gyro_white,
         max(k * noise.gyro_walk, MIN_GYRO_WALK),
         k * noise.accel_white,
-        max(k * noise.accel_walk, accel_walk_floor),
+        max(k * noise.accel_walk, MIN_ACCEL_WALK),
     )
 
 
 def combined_params(
-    noise: NoiseDensities,
-    inflation: float = 1.0,
-    integration_sigma: float = 1e-4,
-    gravity: float = GRAVITY,
-    accel_walk_floor: float = MIN_ACCEL_WALK,
+    noise: NoiseDensities, inflation: float = 1.0, integration_sigma: float = 1e-4, gravity: float = GRAVITY
 ) -> gtsam.PreintegrationCombinedParams:
     """Parameters of ``CombinedImuFactor`` (biases random-walk between keyframes)."""
-    used = noise_used(noise, inflation, accel_walk_floor)
+    used = noise_used(noise, inflation)
     I3 = np.eye(3)
     p = gtsam.PreintegrationCombinedParams.MakeSharedU(gravity)
     p.setGyroscopeCovariance(used.gyro_white**2 * I3)
