@@ -110,7 +110,8 @@ class ServerGone(OSError):
 
 
 class RunLost(OSError):
-    """The fork server exited while the run's process was running (that process is killed)."""
+    """The fork server exited or stopped answering once the run may have started (its process,
+    if known, is killed)."""
 
 
 class ForkServer:
@@ -135,15 +136,17 @@ class ForkServer:
 
     def run(self, folder: Path, timeout_s: float) -> int | None:
         """Run ``folder`` in a forked process: its exit code, or None if it was killed at
-        ``timeout_s``. Raises ServerGone before the fork (the caller may start the run afresh)."""
+        ``timeout_s``. Raises ServerGone when the server could not take the run (the caller may
+        start it afresh), RunLost when the run may have started and its outcome is unknown."""
         try:
             self.proc.stdin.write(f"{folder}\n".encode())
             self.proc.stdin.flush()
         except OSError as err:
             raise ServerGone(str(err)) from None
         pid = self._line(REPLY_TIMEOUT_S)
-        if pid is None:
-            raise ServerGone("no pid from the fork server")
+        if pid is None:  # it may have forked: fail the run rather than start it twice
+            self.proc.kill()
+            raise RunLost(f"no pid from the fork server in {REPLY_TIMEOUT_S:g} s")
         try:
             code = self._line(timeout_s)
             if code is None:
