@@ -95,6 +95,7 @@ def imu_pieces(
     nxt = np.minimum(idx + 1, len(t) - 1)
     span = (t[nxt] - t[idx]).astype(float)
     # Fraction of the way from sample idx to the next at the piece's midpoint (0 past the end).
+    # In float64 the ns stamps keep 256 ns steps: 3e-5 of a 105 Hz period, far below any noise.
     frac = np.divide(0.5 * (starts + ends) - t[idx], span, out=np.zeros(len(idx)), where=span > 0)
     frac = np.clip(frac, 0.0, 1.0)[:, None]
 
