@@ -8,7 +8,7 @@ scale-misalignment), plus ``--set`` variants. ATE after SE(3) alignment against 
 ground truth over the same run; one table row per run.
 
     OPENBLAS_NUM_THREADS=1 nice -n 5 python bench/vio_realsense_budget.py RS_DIR --duration 20 \
-        [--source imu0|virtual] [--only written,exact,...] [--set backend.max_reproj_px=2 ...]
+        [--source imu0|imu1|virtual] [--only written,exact,...] [--set backend.max_reproj_px=2 ...]
 """
 
 from __future__ import annotations
@@ -28,7 +28,11 @@ from vimu.eval.trajectory import to_evo
 from vimu.runs import build_source, execute, load_sequence
 from vimu.vio.config import resolve
 
-SOURCES = {"imu0": {"single": "imu0"}, "virtual": {"virtual": ["imu1", "imu2", "imu3", "imu4", "imu5"]}}
+SOURCES = {
+    "imu0": {"single": "imu0"},  # the BMI055
+    "imu1": {"single": "imu1"},  # one member of the column the virtual IMU fuses
+    "virtual": {"virtual": ["imu1", "imu2", "imu3", "imu4", "imu5"]},
+}
 
 
 def _exact(seq: Sequence, truth: dict, parts: set[str]) -> Sequence:
