@@ -100,11 +100,11 @@ def biases(seq, src, window_s: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.
     return b_a, np.median(np.array(g_res), axis=0), v / np.linalg.norm(v)
 
 
-def residual(seq, src) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """keep (n,) bool, accel residual (m, 3) m/s² (source frame), accel bias, forward axis."""
+def residual(seq, src) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """keep (n,) bool, accel residual (m, 3) m/s² (source frame), and :func:`biases`."""
     keep, f_true, _ = truth_imu(seq, src)
-    b_a, _, fwd = biases(seq, src)
-    return keep, src.samples.accel[keep] - f_true - b_a, b_a, fwd
+    fitted = biases(seq, src)
+    return keep, src.samples.accel[keep] - f_true - fitted[0], fitted
 
 
 def load(folder: str, spec: dict):
@@ -153,8 +153,7 @@ def main() -> None:
     for folder in args.folders:
         for name, spec in SOURCES.items():
             _, seq, src = load(folder, spec)
-            keep, e, b_a, fwd = residual(seq, src)
-            _, b_g, _ = biases(seq, src)
+            keep, e, (b_a, b_g, fwd) = residual(seq, src)
             dt = float(np.median(np.diff(src.samples.t_ns))) * 1e-9
             dens = []
             for T in spans:
@@ -172,7 +171,7 @@ def main() -> None:
         per = []
         for k in range(1, 6):
             _, seq, src = load(folder, {"single": f"imu{k}"})
-            keep, e, _, _ = residual(seq, src)
+            keep, e, _ = residual(seq, src)
             dt_s = float(np.median(np.diff(src.samples.t_ns))) * 1e-9
             per.append((src.samples.t_ns[keep], e @ src.R_body_src.T, dt_s))
         t_ref = per[0][0]
