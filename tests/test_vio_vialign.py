@@ -130,3 +130,25 @@ def test_align_refuses_a_window_without_motion(hallway_20s):
     R_src_cam, p_src_cam = source.camera_in_source(model.R_body_cam, model.p_body_cam)
     with pytest.raises(AlignmentFailed, match="too little parallax"):
         align(frames, source.samples, source.noise, fe.K_undistorted.K, R_src_cam, p_src_cam)
+
+
+@pytest.mark.shared_data
+def test_a_real_imu_at_constant_speed_cannot_set_the_scale(magpie_dir):
+    """The second segment of talbot_ugv_1 starts rolling at ~0.33 m/s: over its 1 s window the
+    real LSM6DSOX imu1 (0.16 m/s² of turn-on bias, vibration ~20× its Kalibr density) once
+    "aligned" to 0.084 ± 0.017 m/s, passed by an absolute σ floor, and the run's scale stayed
+    25–35 % short (6.05 % of the path; the fallback: 2.33 %). The scale is known to 20 % at
+    best there, so the alignment must refuse it."""
+    from vimu.datasets.synth.semi import semi_synthetic
+    from vimu.vio.config import resolve
+    from vimu.vio.imu_source import SingleImu
+
+    seq = semi_synthetic(magpie_dir / "talbot_ugv_1")[1].sequence
+    source = SingleImu.from_sequence(seq, "imu1", "calibration")
+    config = resolve({"dataset": {"path": "synthetic"}, "imu_source": {"single": "imu1"}})
+    with pytest.warns(UserWarning, match="alignment failed: metric scale not observable"):
+        result = run_vio(seq, source, progress=False, **{**config.vio_kwargs(), "duration_s": 0.5})
+    assert result.init["method"] == "moving-fallback"
+    t0 = result.trajectory.t_ns[0]
+    gt = seq.ground_truth.interpolate(np.array([t0 - 200_000_000, t0 + 200_000_000]))
+    assert np.linalg.norm(np.diff(gt.p_world_body, axis=0)) / 0.4 > 0.25  # it does move: m/s

@@ -94,7 +94,10 @@ class AlignmentParams:
     min_parallax_deg: angle between a track's first and last ray, rotation removed by the
         gyro, below which the track is left out (its depth is unknown).
     max_speed_rel_sigma: the refined speed's σ over the speed above which the scale counts
-        as unobservable (a σ below ``min_speed_sigma`` m/s always passes).
+        as unobservable. Relative, with no floor in m/s: on a real LSM6DSOX rolling at
+        0.33 m/s, 1 s of near-constant speed gave 0.084 ± 0.017 m/s (the IMU's in-motion
+        error is ~20× its static density, so the σ is too small); an absolute floor of
+        0.02 m/s let that through (docs/vio.md).
     max_reproj_px: observations farther than this from the closed-form solution, and
         landmarks outside ``min_depth_m``..``max_depth_m`` in any camera, are left out.
     pixel_sigma: px, with a Huber loss at ``huber_k`` σ. landmark_prior_sigma: m, a weak prior
@@ -110,7 +113,6 @@ class AlignmentParams:
     min_parallax_px: float = 1.0
     min_parallax_deg: float = 1.0
     max_speed_rel_sigma: float = 0.1
-    min_speed_sigma: float = 0.02
     max_reproj_px: float = 10.0
     min_depth_m: float = 0.2
     max_depth_m: float = 40.0
@@ -634,7 +636,7 @@ def _refine(closed: _ClosedForm, rig: _Rig, p: AlignmentParams) -> Alignment:
         closed_form=closed.summary(R_last.T @ _UP),
     )
     speed = float(np.linalg.norm(aligned.v_world))
-    if aligned.speed_sigma > max(p.max_speed_rel_sigma * speed, p.min_speed_sigma):
+    if aligned.speed_sigma > p.max_speed_rel_sigma * speed:
         raise AlignmentFailed(
             f"metric scale not observable: speed {speed:.2f} ± {aligned.speed_sigma:.2f} m/s "
             "(too little acceleration in the window)"
