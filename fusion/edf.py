@@ -36,7 +36,6 @@ from math import comb
 from typing import Literal
 
 import numpy as np
-from scipy import special
 
 from vimu.core.errors import VimuError
 
@@ -244,4 +243,6 @@ def chi2_ppf(q: np.ndarray | float, df: np.ndarray | float) -> np.ndarray:
     """Quantile ``q`` of the chi-square distribution with ``df`` degrees of freedom: what
     ``scipy.stats.chi2.ppf`` computes (``2·gammaincinv(df/2, q)``), without loading
     scipy.stats (~0.4 s), which every VIO or sweep run would otherwise import for nothing."""
+    from scipy import special  # here: scipy.special costs ~0.3 s to import, `--help` need not pay it
+
     return 2.0 * special.gammaincinv(np.asarray(df, float) / 2.0, q)

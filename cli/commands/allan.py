@@ -9,16 +9,11 @@ from pathlib import Path
 import numpy as np
 
 from vimu.core.errors import VimuError
-from vimu.datasets.imu_csv import read_imu_csv
-from vimu.datasets.kalibr import read_imu_chain
-from vimu.datasets.noise_yaml import write_kalibr_imu_yaml
-from vimu.eval.allan_plot import plot_allan
 from vimu.fusion.allan import DEFAULT_JITTER_TOLERANCE, DEFAULT_MAX_GAPS, ONE_SIGMA
-from vimu.fusion.allan_report import CHANNELS, AllanOptions, allan_report
-from vimu.fusion.correction import correct
-from vimu.fusion.noise_fit import units_for
-from vimu.members import require_file
 from vimu.terminal import add_wide, paragraph, table, warning_line
+
+# The readers, the fit, the report and the plot are imported where they run: `vimu allan
+# --help` needs none of them (they bring scipy and matplotlib, ~1.5 s).
 
 
 def register(sub) -> None:
@@ -81,12 +76,16 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
-UNITS = {"g": units_for("rad/s"), "a": units_for("m/s^2")}
+def _unit_names(sensor: str) -> dict[str, str]:
+    """Each fitted term's unit for ``sensor`` ``"g"`` or ``"a"`` (CONVENTIONS: noise)."""
+    from vimu.fusion.noise_fit import units_for
+
+    return units_for("rad/s" if sensor == "g" else "m/s^2")
 
 
 def _units(sensor: str) -> str:
-    """The fitted terms' units for ``sensor`` ``"g"`` or ``"a"`` (CONVENTIONS: noise)."""
-    u = UNITS[sensor]
+    """The fitted terms' units for ``sensor`` ``"g"`` or ``"a"``, on one line."""
+    u = _unit_names(sensor)
     return f"N {u['white']}, B {u['bias_instability']}, K {u['random_walk']}"
 
 
@@ -98,7 +97,7 @@ def _densities(noise) -> list[str]:
         ("gyro", d.gyro_white, d.gyro_walk, noise.gyro_walk_identified, "g"),
         ("accel", d.accel_white, d.accel_walk, noise.accel_walk_identified, "a"),
     ):
-        u = UNITS[key]
+        u = _unit_names(key)
         per_axis = noise.gyro_walk if sensor == "gyro" else noise.accel_walk
         if flags[int(np.argmax(per_axis))]:  # the largest axis, the one used, was identified
             k = f"K {walk:.3e} {u['random_walk']}"
@@ -109,6 +108,12 @@ def _densities(noise) -> list[str]:
     return lines
 
 
+def _channels() -> tuple[str, ...]:
+    from vimu.fusion.allan_report import CHANNELS
+
+    return CHANNELS
+
+
 def grouped_warnings(warnings: list[str]) -> list[str]:
     """One line for the channels that share a warning (``gx: ...``, ``gy: ...``): their names, then
     the text without the parts that differ (numbers in parentheses; allan.json keeps each)."""
@@ -117,7 +122,7 @@ def grouped_warnings(warnings: list[str]) -> list[str]:
     out: list[str] = []
     for w in warnings:
         name, sep, text = w.partition(": ")
-        if not sep or name not in CHANNELS:
+        if not sep or name not in _channels():
             out.append(w)
             continue
         key = re.sub(r" \([^()]*\d[^()]*\)", "", text)
@@ -139,7 +144,9 @@ def _fmt(coef) -> str:
     return "-"
 
 
-def _options(args) -> AllanOptions:
+def _options(args):
+    from vimu.fusion.allan_report import AllanOptions
+
     return AllanOptions(
         rate_hz=args.rate,
         jitter_tolerance=args.jitter_tolerance,
@@ -157,6 +164,11 @@ def _options(args) -> AllanOptions:
 def _members(args) -> tuple[dict, dict, dict]:
     """The member CSVs corrected into their IMU frames (keyed by Kalibr entry = file stem), the
     chain, and each member's file."""
+    from vimu.datasets.imu_csv import read_imu_csv
+    from vimu.datasets.kalibr import read_imu_chain
+    from vimu.fusion.correction import correct
+    from vimu.members import require_file
+
     for path in args.members:
         require_file(path, "--members")
     calibs = read_imu_chain(args.calib)
@@ -174,6 +186,12 @@ def _members(args) -> tuple[dict, dict, dict]:
 
 
 def run(args) -> int:
+    from vimu.datasets.imu_csv import read_imu_csv
+    from vimu.datasets.noise_yaml import write_kalibr_imu_yaml
+    from vimu.eval.allan_plot import plot_allan
+    from vimu.fusion.allan_report import allan_report
+    from vimu.members import require_file
+
     require_file(args.input, "IN.csv")
     samples = read_imu_csv(args.input)
     if args.start is not None or args.stop is not None:
@@ -223,7 +241,7 @@ def run(args) -> int:
         print("NOT A STATIC RECORD: every value below is an upper bound, not a noise parameter")
     rows = [
         [name, *(_fmt(fits[name][t]) for t in ("white", "bias_instability", "random_walk"))]
-        for name in CHANNELS
+        for name in _channels()
     ]
     print(table(["ch", "white N", "bias inst. B", "rate RW K"], rows, right=(1, 2, 3)))
     print(f"units: gyro {_units('g')}; accel {_units('a')}")
