@@ -12,10 +12,10 @@ import json
 from pathlib import Path
 
 from vimu.core.errors import VimuError
-from vimu.datasets.synth.semi import semi_synthetic
-from vimu.datasets.synth.sequence import PRESETS, SynthConfig, write_folder, write_synthetic
-from vimu.eval.synth_plot import plot_floorplan
+from vimu.datasets.synth import PRESETS
 from vimu.fusion.presets import PRESETS as IMU_PRESETS
+
+# The generator and the plot are imported where they run: `vimu synth --help` needs neither.
 
 
 def register(subparsers) -> None:
@@ -98,6 +98,9 @@ def run(args) -> int:
             raise VimuError("--duration does not apply with --imu-from: the recording sets it")
         return _semi(args)
     else:
+        from vimu.datasets.synth.sequence import SynthConfig, write_synthetic
+        from vimu.eval.synth_plot import plot_floorplan
+
         config = SynthConfig(
             preset=args.preset,
             duration_s=60.0 if args.duration is None else args.duration,
@@ -130,6 +133,10 @@ def _print_summary(out, summary: dict) -> None:
 def _semi(args) -> int:
     """``--imu-from``: one folder per segment where the ground truth holds (OUT itself when
     there is one segment, OUT/seg0, OUT/seg1, ... otherwise) and OUT/segments.json."""
+    from vimu.datasets.synth.semi import semi_synthetic
+    from vimu.datasets.synth.sequence import write_folder
+    from vimu.eval.synth_plot import plot_floorplan
+
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):
         raise VimuError("output folder exists and is not empty; choose a new one", source=out)

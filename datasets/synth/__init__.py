@@ -7,3 +7,7 @@
   writer behind ``vimu synth``;
 - ``semi``: real MagPIE IMU streams with images rendered along their aligned ground truth.
 """
+
+#: The motion presets of ``sequence.SynthConfig`` (here, so that `vimu synth --help` lists them
+#: without loading the renderer and the simulator).
+PRESETS = ("hallway", "handheld", "realsense")

@@ -36,6 +36,7 @@ from tqdm import tqdm
 from vimu.core.errors import VimuError
 from vimu.core.sequence import CameraModel, CameraStream, PoseTrajectory, Sequence
 from vimu.core.types import ImuCalibration
+from vimu.datasets.synth import PRESETS
 from vimu.datasets.synth.realsense import (
     VIGNETTING,
     Degrader,
@@ -66,7 +67,6 @@ from vimu.fusion.motion import KinematicState, Motion, SplineTrajectory, TimeLaw
 from vimu.fusion.presets import ImuPreset, SensorNoise, get_preset, magpie_calibrations
 from vimu.fusion.simulate import Timing, preset_summary, simulate_array
 
-PRESETS = ("hallway", "handheld", "realsense")
 #: Recording clock origin: 2024-04-21 00:00:00 UTC (the MagPIE drives' day), int64 ns.
 DEFAULT_T0_NS = 1_713_657_600 * 1_000_000_000
 SPEED = {"hallway": 0.75, "handheld": 0.9}  # m/s, a robot's and a walker's cruise speed
