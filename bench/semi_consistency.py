@@ -26,20 +26,21 @@ residual below ~1.5 Hz (Gaussian σ 0.1 s; ``--cut`` for others) taken out.
 from __future__ import annotations
 
 import argparse
+import sys
 import warnings
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from vimu.core.constants import GRAVITY
-from vimu.eval.metrics import evaluate
-from vimu.eval.trajectory import to_evo
-from vimu.runs import build_source, execute, load_sequence
-from vimu.vio.config import resolve
+from vimu.runs import execute
 
-SOURCES = {"imu1": {"single": "imu1"}, "virtual": {"virtual": ["imu1", "imu2", "imu3", "imu4", "imu5"]}}
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from semi_common import SOURCES, load, se3_sim3  # noqa: E402
+
 STEP_NS = 5_000_000  # truth resampled at 200 Hz before differentiating
 SMOOTH_S = 0.05  # Gaussian σ on the truth's positions: Tango's jitter, twice differentiated
 
@@ -107,22 +108,11 @@ def residual(seq, src) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.nda
     return keep, src.samples.accel[keep] - f_true - fitted[0], fitted
 
 
-def load(folder: str, spec: dict):
-    raw = {"dataset": {"path": folder, "format": "asl"}, "imu_source": spec}
-    config = resolve(raw, ["run.duration_s=null"])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        seq = load_sequence(config, progress=False)
-        return config, seq, build_source(seq, config)
-
-
 def run(config, seq, source) -> str:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = execute(seq, source, config, progress=False)
-        gt, est = to_evo(seq.ground_truth), to_evo(result.trajectory)
-        m = evaluate(gt, est, label="x", alignment="se3").metrics
-        s = evaluate(gt, est, label="x", alignment="sim3").metrics
+    m, s = se3_sim3(seq, result)
     v = result.vision
     return (
         f"{m.ate_rmse_pct_of_path:.2f} | {s.ate_rmse_pct_of_path:.2f} | {s.align_scale:.3f} | "

@@ -15,15 +15,15 @@ Prints one table row per run. ``--duration 0`` runs each folder whole (every seg
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 import warnings
+from pathlib import Path
 
-from vimu.eval.metrics import evaluate
-from vimu.eval.trajectory import to_evo
-from vimu.runs import build_source, execute, load_sequence
-from vimu.vio.config import resolve
+from vimu.runs import execute
 
-SOURCES = {"imu1": {"single": "imu1"}, "virtual": {"virtual": ["imu1", "imu2", "imu3", "imu4", "imu5"]}}
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from semi_common import SOURCES, load, se3_sim3  # noqa: E402
 
 
 def main() -> None:
@@ -42,22 +42,15 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for folder in args.folders:
         for name, spec in SOURCES.items():
-            raw = {"dataset": {"path": folder, "format": "asl"}, "imu_source": spec}
             duration = args.duration if args.duration > 0 else "null"
             sets = [f"run.duration_s={duration}", f"run.start_s={args.start}", *args.set]
-            config = resolve(raw, sets)
             tic = time.perf_counter()
+            config, seq, source = load(folder, spec, sets)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                seq = load_sequence(config, progress=False)
-                source = build_source(seq, config)
                 result = execute(seq, source, config, progress=False)
             wall = time.perf_counter() - tic
-            gt, est = to_evo(seq.ground_truth), to_evo(result.trajectory)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # RPE distances longer than a short segment
-                m = evaluate(gt, est, label=name, alignment="se3").metrics
-                s = evaluate(gt, est, label=name, alignment="sim3").metrics
+            m, s = se3_sim3(seq, result, name)
             v = result.vision
             print(
                 f"| {folder} | {name} | {v.keyframes} | {100 * v.visual_fraction:.0f}% | "
