@@ -5,12 +5,16 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vimu.core.errors import VimuError
 from vimu.fusion.allan import DEFAULT_JITTER_TOLERANCE, DEFAULT_MAX_GAPS, ONE_SIGMA
 from vimu.terminal import add_wide, paragraph, table, warning_line
+
+if TYPE_CHECKING:
+    from vimu.fusion.allan_report import AllanOptions
 
 # The readers, the fit, the report and the plot are imported where they run: `vimu allan
 # --help` needs none of them (they bring scipy and matplotlib, ~1.5 s).
@@ -144,7 +148,7 @@ def _fmt(coef) -> str:
     return "-"
 
 
-def _options(args):
+def _options(args) -> AllanOptions:
     from vimu.fusion.allan_report import AllanOptions
 
     return AllanOptions(
