@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-import yaml
-from scipy.spatial.transform import Rotation
-
-from vimu.core.errors import VimuError
-from vimu.datasets.ground_truth import read_ground_truth
-from vimu.datasets.imu_csv import read_imu_csv
-from vimu.fusion.extrinsics import GtImuAlignment, align_gt_imu
 from vimu.terminal import paragraph
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from vimu.fusion.extrinsics import GtImuAlignment
+
+# The readers, the alignment and the plot are imported where they run: `vimu align-gt --help`
+# needs none of them (they bring numpy, scipy and OpenCV, ~0.7 s).
 
 
 def register(sub) -> None:
@@ -57,6 +58,8 @@ def imu_name(path: Path) -> str:
 def gt_holes(t_ns: np.ndarray, start_ns: int, stop_ns: int) -> list[tuple[float, float]]:
     """Intervals of the ground truth within [start, stop] longer than max(0.5 s, 10 median steps):
     (start s after the first ground-truth pose, length s)."""
+    import numpy as np
+
     dt = np.diff(t_ns)
     if dt.size == 0:
         return []
@@ -71,6 +74,9 @@ def repairs_text(repairs: dict) -> str:
 
 
 def format_result(r: GtImuAlignment) -> str:
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
     rot = Rotation.from_matrix(r.R_imu_gt)
     rotvec_deg = np.degrees(rot.as_rotvec())
     ypr = rot.as_euler("ZYX", degrees=True)
@@ -103,6 +109,13 @@ def format_result(r: GtImuAlignment) -> str:
 
 
 def run(args) -> int:
+    import yaml
+
+    from vimu.core.errors import VimuError
+    from vimu.datasets.ground_truth import read_ground_truth
+    from vimu.datasets.imu_csv import read_imu_csv
+    from vimu.fusion.extrinsics import align_gt_imu
+
     name = args.name or imu_name(args.imu)
     imu = read_imu_csv(args.imu, name=name)
     calibrated = False
