@@ -6,12 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from vimu.core.errors import VimuError
-from vimu.eval.scaling_plot import plot_scaling, table_csv, table_markdown
-from vimu.fusion.noise_predict import QUANTITIES, compare_rows, scaling_study
 from vimu.terminal import add_wide, paragraph, table
+
+# The study, its tables and its plot are imported where they run: `vimu study --help` needs
+# none of them (they bring numpy, scipy and matplotlib, ~1.1 s).
 
 # The terminal's Table 1: SI columns only (the paper's units are in table1.md and table1.csv).
 _SHORT = {"gyro_white": "ARW", "accel_white": "VRW", "gyro_walk": "gyro RRW", "accel_walk": "accel RRW"}
@@ -129,12 +128,16 @@ def run_vio_scaling(args) -> int:
 
 
 def _axis_mean(values) -> float:
+    import numpy as np
+
     v = np.asarray(values, dtype=float)
     return float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
 
 
 def terminal_table(study) -> str:
     """Table 1 in SI units within 100 columns: axis means, '<x' for an unidentified term."""
+    import numpy as np
+
     cfg = study.config
     intro = (
         f"Table 1: {cfg['duration_s']:g} s at {cfg['rate_hz']:g} Hz "
@@ -163,6 +166,11 @@ def terminal_table(study) -> str:
 def run(args) -> int:
     if args.study == "vio-scaling":
         return run_vio_scaling(args)
+    import numpy as np
+
+    from vimu.eval.scaling_plot import plot_scaling, table_csv, table_markdown
+    from vimu.fusion.noise_predict import QUANTITIES, compare_rows, scaling_study
+
     ns = parse_n(args.n)
     study = scaling_study(
         ns,
