@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import argparse
 
-from vimu.datasets.export import FORMATS, TARGETS
+from vimu.datasets import EXPORT_FORMATS, EXPORT_TARGETS
+
+# The loader, the IMU source and the writers are imported where they run: `vimu export --help`
+# needs none of them (they bring numpy, scipy and OpenCV, ~0.6 s).
 
 
 def register(subparsers) -> None:
@@ -22,13 +25,13 @@ def register(subparsers) -> None:
     )
     p.add_argument("config", metavar="CONFIG.yaml", help="run configuration (dataset, imu_source, noise)")
     p.add_argument("--out", required=True, metavar="DIR", help="new (or empty) output folder")
-    p.add_argument("--format", default="asl", choices=FORMATS, help="data container (default asl)")
+    p.add_argument("--format", default="asl", choices=EXPORT_FORMATS, help="data container (default asl)")
     p.add_argument(
         "--for",
         dest="targets",
-        default=",".join(TARGETS),
+        default=",".join(EXPORT_TARGETS),
         metavar="LIST",
-        help=f"comma-separated estimators (default all: {','.join(TARGETS)})",
+        help=f"comma-separated estimators (default all: {','.join(EXPORT_TARGETS)})",
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

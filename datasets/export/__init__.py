@@ -33,19 +33,21 @@ import yaml
 from vimu.core.errors import VimuError
 from vimu.core.sequence import CameraStream, Sequence
 from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
+from vimu.datasets import EXPORT_FORMATS, EXPORT_TARGETS
 from vimu.datasets.export import basalt, kalibr, kimera, openvins, orbslam3, vins_fusion
 from vimu.datasets.export.common import GT_TOPIC, IMAGE_TOPIC, IMU_TOPIC, INFO_TOPIC, TargetInput
 from vimu.datasets.export.readme import readme
 from vimu.datasets.tum import write_tum
 
-FORMATS = ("asl", "bag", "ros2", "dso")
-#: target name → (folder, writer)
+FORMATS = EXPORT_FORMATS
+#: target name → (folder, writer); the folder is named after the target
 TARGETS: dict[str, tuple[str, Callable[[Path, TargetInput], list[Path]]]] = {
-    "openvins": ("openvins", openvins.write),
-    "vins-fusion": ("vins-fusion", vins_fusion.write),
-    "kimera": ("kimera", kimera.write),
-    "orbslam3": ("orbslam3", orbslam3.write),
-    "basalt": ("basalt", basalt.write),
+    name: (name, writer)
+    for name, writer in zip(
+        EXPORT_TARGETS,
+        (openvins.write, vins_fusion.write, kimera.write, orbslam3.write, basalt.write),
+        strict=True,
+    )
 }
 BODY = "imu0"
 
