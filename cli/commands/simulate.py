@@ -10,19 +10,18 @@ the folder unchanged.
 from __future__ import annotations
 
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from vimu.argtypes import positive
-from vimu.core.constants import GRAVITY_WORLD
 from vimu.core.errors import VimuError
-from vimu.core.types import ImuCalibration
-from vimu.datasets.fault_truth import write_json
-from vimu.datasets.simulation import read_layout_file, write_simulation
-from vimu.fusion import simulate as sim
-from vimu.fusion.faults import check_fault, inject, parse_fault
-from vimu.fusion.motion import ConstantTwist, Motion, Static, ground_robot, hallway_loop, handheld
-from vimu.fusion.presets import PRESETS, get_preset
+from vimu.fusion.presets import PRESETS  # numpy (the presets' values), not scipy
+
+if TYPE_CHECKING:
+    from vimu.core.types import ImuCalibration
+    from vimu.fusion.motion import Motion
+
+# The simulator, the motions and the writers are imported where they run: `vimu simulate
+# --help` needs none of them (they bring scipy, ~0.8 s).
 
 # A Unix-like epoch (2023-11-14) so stamps look like a recording's and stress float conversions.
 DEFAULT_START_NS = 1_700_000_000_000_000_000
@@ -102,6 +101,9 @@ def register(sub) -> None:
 
 
 def _calibrations(args) -> tuple[list[ImuCalibration], str]:
+    from vimu.datasets.simulation import read_layout_file
+    from vimu.fusion import simulate as sim
+
     name = args.layout
     if name in sim.LAYOUTS:
         n = args.n or _DEFAULT_N[name]
@@ -116,6 +118,10 @@ def _calibrations(args) -> tuple[list[ImuCalibration], str]:
 
 
 def _motion(args, start_ns: int) -> tuple[Motion, dict]:
+    import numpy as np
+
+    from vimu.fusion.motion import ConstantTwist, Static, ground_robot, hallway_loop, handheld
+
     if args.motion == "static":
         return Static(t0_ns=start_ns), {"kind": "static"}
     if args.motion == "twist":
@@ -150,6 +156,13 @@ def _motion(args, start_ns: int) -> tuple[Motion, dict]:
 
 
 def run(args) -> int:
+    from vimu.core.constants import GRAVITY_WORLD
+    from vimu.datasets.fault_truth import write_json
+    from vimu.datasets.simulation import write_simulation
+    from vimu.fusion import simulate as sim
+    from vimu.fusion.faults import check_fault, inject, parse_fault
+    from vimu.fusion.presets import get_preset
+
     preset = get_preset(args.preset)
     if not args.truth_rate > 0:
         raise VimuError(f"must be > 0, got {args.truth_rate}", field="--truth-rate")
