@@ -5,12 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from vimu.core.errors import VimuError
-from vimu.datasets.imu_csv import read_imu_csv
-from vimu.datasets.kalibr import read_imu_chain
-from vimu.fusion.fdir import NOISE_SOURCES, FdirConfig
+from vimu.fusion.fdir_config import NOISE_SOURCES, FdirConfig
+
+# The readers (numpy) are imported where they run: the commands' `--help` builds the FDIR
+# options from this module.
 
 
 def require_file(path: Path, field: str) -> None:
@@ -27,6 +26,9 @@ def require_file(path: Path, field: str) -> None:
 
 def load_streams(paths: list[Path], calib_path: Path):
     """Read the CSVs and the chain; every stem must name a calibration entry."""
+    from vimu.datasets.imu_csv import read_imu_csv
+    from vimu.datasets.kalibr import read_imu_chain
+
     calibs = read_imu_chain(calib_path)
     if len(paths) < 2:
         raise VimuError(f"fusion needs at least 2 IMU CSVs, got {len(paths)}", field="IMU_CSV")
@@ -124,6 +126,8 @@ def fdir_config(args) -> FdirConfig:
 
 
 def format_fdir(summary: dict) -> str:
+    import numpy as np
+
     lines = [
         f"FDIR: window {summary['window_epochs']} epochs at {summary['rate_hz']:.1f} Hz, parity dof "
         + ", ".join(f"{k} {v}" for k, v in summary["dof"].items())

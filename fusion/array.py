@@ -29,8 +29,8 @@ import numpy as np
 
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuCalibration
+from vimu.fusion import DEFAULT_RANK_TOL
 
-DEFAULT_RANK_TOL = 0.05
 CENTROID = "centroid"
 
 

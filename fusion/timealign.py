@@ -20,7 +20,6 @@ from vimu.core.errors import VimuError
 from vimu.core.types import ImuSamples, StampCleaning
 
 DEFAULT_MAX_BACKSTEP_PERIODS = 5.0
-DEFAULT_MAX_GAP_PERIODS = 3.0
 
 
 def nominal_period_ns(t_ns: np.ndarray) -> int:

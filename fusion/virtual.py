@@ -27,16 +27,10 @@ from scipy.optimize import nnls
 from vimu.core.constants import GRAVITY
 from vimu.core.errors import VimuError
 from vimu.core.types import ImuCalibration, ImuSamples, StampCleaning
-from vimu.fusion.array import CENTROID, DEFAULT_RANK_TOL, FusionMaps, ImuArray, build_array, quadratic_rates
+from vimu.fusion import DEFAULT_MAX_GAP_PERIODS, DEFAULT_RANK_TOL
+from vimu.fusion.array import CENTROID, FusionMaps, ImuArray, build_array, quadratic_rates
 from vimu.fusion.correction import StaticWindow, correct, detect_static_window, static_biases
-from vimu.fusion.timealign import (
-    DEFAULT_MAX_GAP_PERIODS,
-    cleaned,
-    nominal_period_ns,
-    resample,
-    shift_clock,
-    uniform_clock,
-)
+from vimu.fusion.timealign import cleaned, nominal_period_ns, resample, shift_clock, uniform_clock
 
 RESIDUAL_HIGHPASS_S = 1.0  # residual detrending window: removes bias and slow calibration errors
 RESIDUAL_MAX_EPOCHS = 2**18  # noise is estimated from the first epochs with every IMU, at most this many

@@ -44,8 +44,9 @@ import numpy as np
 from vimu.core.errors import VimuError
 from vimu.core.sequence import Sequence
 from vimu.core.types import ImuCalibration, ImuSamples, NoiseDensities
+from vimu.fusion import DEFAULT_RANK_TOL
 from vimu.fusion.allan import allan_from_stamps
-from vimu.fusion.array import CENTROID, DEFAULT_RANK_TOL
+from vimu.fusion.array import CENTROID
 from vimu.fusion.correction import correct, detect_static_window
 from vimu.fusion.fdir import fdir_fusion
 from vimu.fusion.noise_fit import fit_all, imu_noise

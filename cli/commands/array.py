@@ -6,14 +6,13 @@ import json
 import warnings
 from pathlib import Path
 
-import numpy as np
-from scipy.spatial.transform import Rotation
-
 from vimu.core.errors import VimuError
-from vimu.datasets.kalibr import read_imu_chain
-from vimu.fusion.array import DEFAULT_RANK_TOL, build_array
-from vimu.fusion.fdir import FdirConfig, detectability
+from vimu.fusion import DEFAULT_RANK_TOL
+from vimu.fusion.fdir_config import FdirConfig
 from vimu.terminal import add_wide, paragraph, warning_line
+
+# The reader, the array and the detectability are imported where they run: `vimu array --help`
+# needs none of them (they bring numpy and scipy, ~0.8 s).
 
 
 def register(sub) -> None:
@@ -49,6 +48,13 @@ def default_members(names: list[str]) -> list[str]:
 
 
 def run(args) -> int:
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from vimu.datasets.kalibr import read_imu_chain
+    from vimu.fusion.array import build_array
+    from vimu.fusion.fdir import detectability
+
     calibs = read_imu_chain(args.calib)
     members = args.imus.split(",") if args.imus else default_members(list(calibs))
     unknown = [m for m in members if m not in calibs]

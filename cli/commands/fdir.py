@@ -5,13 +5,10 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-import numpy as np
-
-from vimu.datasets.fault_truth import events_document, read_fault_truth, write_json
-from vimu.eval.fdir_plot import plot_fdir
-from vimu.fusion.fdir import fdir_fusion, glr_scores, score_events
-from vimu.fusion.virtual import FusionConfig
 from vimu.members import add_fdir_arguments, fdir_config, format_fdir, load_streams
+
+# The detector, the readers and the plot are imported where they run: `vimu fdir --help` needs
+# none of them (they bring numpy, scipy and matplotlib, ~1.3 s).
 
 
 def register(sub) -> None:
@@ -31,6 +28,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    import numpy as np
+
+    from vimu.datasets.fault_truth import events_document, read_fault_truth, write_json
+    from vimu.eval.fdir_plot import plot_fdir
+    from vimu.fusion.fdir import fdir_fusion, glr_scores, score_events
+    from vimu.fusion.virtual import FusionConfig
+
     streams, calibs = load_streams(args.imus, args.calib)
     truth = read_fault_truth(args.truth) if args.truth else None
     config = fdir_config(args)

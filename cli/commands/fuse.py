@@ -6,19 +6,18 @@ import json
 import sys
 import warnings
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from vimu.core.errors import VimuError
-from vimu.datasets.fault_truth import events_document, write_json
-from vimu.datasets.imu_csv import write_imu_csv
-from vimu.fusion.allan_report import json_safe
-from vimu.fusion.array import DEFAULT_RANK_TOL
-from vimu.fusion.fdir import fdir_fusion
-from vimu.fusion.timealign import DEFAULT_MAX_GAP_PERIODS
-from vimu.fusion.virtual import FusionConfig, FusionSummary, virtual_imu
+from vimu.fusion import DEFAULT_MAX_GAP_PERIODS, DEFAULT_RANK_TOL
 from vimu.members import add_fdir_arguments, fdir_config, format_fdir, load_streams
 from vimu.terminal import add_wide, table, warning_line
+
+if TYPE_CHECKING:
+    from vimu.fusion.virtual import FusionSummary
+
+# The fusion, the detector and the writers are imported where they run: `vimu fuse --help`
+# needs none of them (they bring numpy and scipy, ~0.9 s).
 
 
 def register(sub) -> None:
@@ -71,6 +70,8 @@ def _static_window(text: str | None, t0_ns: int):
 
 
 def _vec(values, precision: int) -> str:
+    import numpy as np
+
     return np.array2string(np.asarray(values), precision=precision)
 
 
@@ -83,6 +84,8 @@ def _sigmas(values, precision: int) -> str:
 
 def format_summary(s: FusionSummary) -> str:
     """The summary within 100 columns (the JSON of --summary holds every number)."""
+    import numpy as np
+
     span = (s.t_stop_ns - s.t_start_ns) * 1e-9
     lines = [
         f"IMUs: {len(s.names)} ({', '.join(s.names)}), reference {s.reference}, clock: {s.clock}",
@@ -118,6 +121,12 @@ def format_summary(s: FusionSummary) -> str:
 
 
 def run(args) -> int:
+    from vimu.datasets.fault_truth import events_document, write_json
+    from vimu.datasets.imu_csv import write_imu_csv
+    from vimu.fusion.allan_report import json_safe
+    from vimu.fusion.fdir import fdir_fusion
+    from vimu.fusion.virtual import FusionConfig, virtual_imu
+
     if args.events and not args.fdir:
         raise VimuError("--events needs --fdir", field="--events")
     streams, calibs = load_streams(args.imus, args.calib)
