@@ -12,7 +12,7 @@ from vimu.fusion.fdir_config import FdirConfig
 from vimu.terminal import add_wide, paragraph, warning_line
 
 # The reader, the array and the detectability are imported where they run: `vimu array --help`
-# needs none of them (they bring numpy and scipy, ~0.8 s).
+# needs none of them (they bring numpy and scipy, ~0.6 s).
 
 
 def register(sub) -> None:

@@ -8,7 +8,7 @@ import argparse
 from vimu.datasets import EXPORT_FORMATS, EXPORT_TARGETS
 
 # The loader, the IMU source and the writers are imported where they run: `vimu export --help`
-# needs none of them (they bring numpy, scipy and OpenCV, ~0.6 s).
+# needs none of them (they bring numpy and scipy, ~0.5 s).
 
 
 def register(subparsers) -> None:

@@ -17,7 +17,7 @@ if TYPE_CHECKING:
     from vimu.fusion.virtual import FusionSummary
 
 # The fusion, the detector and the writers are imported where they run: `vimu fuse --help`
-# needs none of them (they bring numpy and scipy, ~0.9 s).
+# needs none of them (they bring numpy and scipy, ~0.7 s).
 
 
 def register(sub) -> None:

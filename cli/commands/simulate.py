@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from vimu.fusion.motion import Motion
 
 # The simulator, the motions and the writers are imported where they run: `vimu simulate
-# --help` needs none of them (they bring scipy, ~0.8 s).
+# --help` needs none of them (they bring scipy, ~0.7 s).
 
 # A Unix-like epoch (2023-11-14) so stamps look like a recording's and stress float conversions.
 DEFAULT_START_NS = 1_700_000_000_000_000_000

@@ -10,7 +10,7 @@ from vimu.core.errors import VimuError
 from vimu.terminal import add_wide, paragraph, table
 
 # The study, its tables and its plot are imported where they run: `vimu study --help` needs
-# none of them (they bring numpy, scipy and matplotlib, ~1.1 s).
+# none of them (they bring numpy, scipy and matplotlib, ~1.0 s).
 
 # The terminal's Table 1: SI columns only (the paper's units are in table1.md and table1.csv).
 _SHORT = {"gyro_white": "ARW", "accel_white": "VRW", "gyro_walk": "gyro RRW", "accel_walk": "accel RRW"}
