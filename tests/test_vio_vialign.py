@@ -146,7 +146,10 @@ def test_a_real_imu_at_constant_speed_cannot_set_the_scale(magpie_dir):
     seq = semi_synthetic(magpie_dir / "talbot_ugv_1")[1].sequence
     source = SingleImu.from_sequence(seq, "imu1", "calibration")
     config = resolve({"dataset": {"path": "synthetic"}, "imu_source": {"single": "imu1"}})
-    with pytest.warns(UserWarning, match="alignment failed: metric scale not observable"):
+    with (
+        pytest.warns(UserWarning, match="alignment failed: metric scale not observable"),
+        pytest.warns(VisionHealthWarning),  # 0.5 s of VIO is too short for a landmark: IMU-only
+    ):
         result = run_vio(seq, source, progress=False, **{**config.vio_kwargs(), "duration_s": 0.5})
     assert result.init["method"] == "moving-fallback"
     t0 = result.trajectory.t_ns[0]
