@@ -19,6 +19,8 @@ Models
   attitude from Z-Y-X Euler angles (yaw optionally following the path heading) splined over
   the same path parameter. Builders: :func:`ground_robot` (planar, yaw = heading) and
   :func:`handheld` (6-DoF), both from waypoints.
+- :class:`SampledMotion`: through a recorded ground truth's poses, low-passed and splined
+  (simulated IMUs along a real drive's path).
 
 Example::
 
@@ -380,6 +382,86 @@ class SplineTrajectory(Motion):
         dt2 = d2 * (ud**2)[:, None] + d1 * udd[:, None]
         R, w, alpha = _euler_zyx(yaw, E0[:, 1], E0[:, 2], *dt1.T, *dt2.T)
         return R, p, v, a, w, alpha
+
+
+@dataclass(frozen=True)
+class SampledMotion(Motion):
+    """A motion through sampled poses (a recorded ground truth), low-passed and splined, so
+    that IMU readings simulated along it integrate back to it.
+
+    position: quintic B-spline t_s → (3,) m, world. angles: quintic B-spline t_s → the Z-Y-X
+    Euler angles (yaw unwrapped, pitch, roll) rad of ``R_world_base = R_world_body · R_base_bodyᵀ``;
+    R_base_body: (3, 3), the body's attitude at the first sample (so the angles stay far from
+    gimbal lock for a vehicle that mostly yaws). span_s: the samples' span; beyond it the
+    splines extrapolate, so simulate inside it.
+    """
+
+    position: BSpline
+    angles: BSpline
+    R_base_body: np.ndarray
+    span_s: float
+    t0_ns: int = 0
+
+    @property
+    def duration_s(self) -> float:
+        return self.span_s
+
+    @classmethod
+    def from_poses(
+        cls,
+        t_ns: np.ndarray,
+        R_world_body: Rotation,
+        p_world_body: np.ndarray,
+        *,
+        smooth_s: float = 0.05,
+        step_ns: int = 5_000_000,
+    ) -> SampledMotion:
+        """Poses at int64 ``t_ns`` (n,), increasing: ``R_world_body`` (n rotations) and
+        ``p_world_body`` (n, 3) m. They are resampled every ``step_ns`` (position linear,
+        attitude slerp), low-passed with a Gaussian of σ ``smooth_s`` s (0: not at all; twice
+        differentiated, a tracker's millimetre jitter would otherwise dominate the acceleration)
+        and interpolated by quintic splines, which give the derivatives.
+
+        Differencing the raw poses at an IMU's stamps instead does not integrate back: on
+        Tango's truth of talbot_ugv_1 such rates drift 0.1–0.3° in 5 s (docs/vio.md)."""
+        from scipy.ndimage import gaussian_filter1d
+        from scipy.spatial.transform import Slerp
+
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        if t_ns.size < 6 or np.any(np.diff(t_ns) <= 0):
+            raise VimuError("needs at least 6 poses with increasing stamps", source="motion", field="t_ns")
+        grid = np.arange(t_ns[0], t_ns[-1] + 1, step_ns, dtype=np.int64)
+        t_s = (grid - t_ns[0]).astype(float) * 1e-9
+        p_ref = np.asarray(p_world_body, dtype=float)
+        p = np.stack([np.interp(grid, t_ns, p_ref[:, k]) for k in range(3)], axis=1)
+        R_grid = Slerp(t_ns, R_world_body)(grid)
+        R_base_body = R_grid[0].as_matrix()
+        euler = (R_grid * Rotation.from_matrix(R_base_body).inv()).as_euler("ZYX")
+        euler[:, 0] = np.unwrap(euler[:, 0])
+        if np.abs(euler[:, 1]).max() > np.radians(80.0):
+            raise VimuError(
+                "the attitude pitches by more than 80° from its first sample (Euler angles degenerate)",
+                source="motion",
+                field="R_world_body",
+            )
+        if smooth_s > 0:
+            sigma = smooth_s / (step_ns * 1e-9)
+            p = gaussian_filter1d(p, sigma, axis=0, mode="nearest")
+            euler = gaussian_filter1d(euler, sigma, axis=0, mode="nearest")
+        return cls(
+            make_interp_spline(t_s, p, k=5),
+            make_interp_spline(t_s, euler, k=5),
+            R_base_body,
+            float(t_s[-1]),
+            int(t_ns[0]),
+        )
+
+    def _evaluate(self, t_s):
+        p, v, a = self.position(t_s), self.position(t_s, 1), self.position(t_s, 2)
+        E0, E1, E2 = self.angles(t_s), self.angles(t_s, 1), self.angles(t_s, 2)
+        R, w, alpha = _euler_zyx(*E0.T, *E1.T, *E2.T)
+        # Base-frame rates as rows: times R_base_body gives the body frame's (as ``Mounted``).
+        return R @ self.R_base_body, p, v, a, w @ self.R_base_body, alpha @ self.R_base_body
 
 
 def _chord_spline(values: np.ndarray, u: np.ndarray) -> BSpline:

@@ -9,6 +9,7 @@ from scipy.spatial.transform import Rotation
 from vimu.core.errors import VimuError
 from vimu.fusion.motion import (
     ConstantTwist,
+    SampledMotion,
     Static,
     TimeLaw,
     ground_robot,
@@ -147,3 +148,70 @@ def test_int_stamps_and_float_seconds_agree():
 def test_bad_input_raises_clear_errors(call, match):
     with pytest.raises(VimuError, match=match):
         call()
+
+
+def test_sampled_motion_reproduces_the_motion_it_was_sampled_from():
+    """Poses of a handheld 6-DoF walk every 5 ms, splined back (no low-pass): position, velocity,
+    acceleration, attitude and body rates between the samples match the analytic motion."""
+    truth = _handheld()
+    t_ns = np.arange(0, int(12e9), 5_000_000, dtype=np.int64)
+    s = truth.state(t_ns)
+    sampled = SampledMotion.from_poses(
+        t_ns, Rotation.from_matrix(s.R_world_body), s.p_world_body, smooth_s=0.0
+    )
+    t = np.linspace(0.2e9, 11.8e9, 777).astype(np.int64) + 1_234_567  # between the samples
+    a, b = truth.state(t), sampled.state(t)
+    np.testing.assert_allclose(b.p_world_body, a.p_world_body, atol=1e-7)
+    np.testing.assert_allclose(b.v_world, a.v_world, atol=1e-5)
+    np.testing.assert_allclose(b.a_world, a.a_world, atol=2e-3)
+    np.testing.assert_allclose(b.R_world_body, a.R_world_body, atol=1e-7)
+    np.testing.assert_allclose(b.omega_body, a.omega_body, atol=1e-5)
+    # The readings it implies are the truth's: an ideal accelerometer at the body origin.
+    np.testing.assert_allclose(b.specific_force_body(), a.specific_force_body(), atol=2e-3)
+
+
+def test_sampled_motion_refuses_too_few_or_unsorted_poses():
+    R = Rotation.identity(8)
+    p = np.zeros((8, 3))
+    with pytest.raises(VimuError, match="increasing stamps"):
+        SampledMotion.from_poses(np.array([0, 1, 2, 3, 5, 4, 6, 7]) * 10**7, R, p)
+    with pytest.raises(VimuError, match="at least 6 poses"):
+        SampledMotion.from_poses(np.arange(3) * 10**7, Rotation.identity(3), p[:3])
+
+
+@pytest.mark.shared_data
+def test_imu_simulated_along_a_recorded_truth_dead_reckons_back_to_it(magpie_dir):
+    """Tango's truth of talbot_ugv_1 (first 20 s) as a SampledMotion; imu1's exact readings
+    along it, dead-reckoned from the true state over 5 s windows, end within 5 mm of the truth.
+    (Rates differenced from the raw poses at the IMU's stamps drift 6–40 cm there.)"""
+    from dataclasses import replace
+
+    from vimu.datasets.magpie import read_magpie
+    from vimu.fusion.correction import correct
+    from vimu.fusion.simulate import simulate_array
+    from vimu.vio.deadreckon import dead_reckon
+
+    real = read_magpie(magpie_dir / "talbot_ugv_1")
+    gt = real.ground_truth.slice(real.ground_truth.t_ns <= real.ground_truth.t_ns[0] + 20_000_000_000)
+    motion = SampledMotion.from_poses(gt.t_ns, gt.rotations, gt.p_world_body)
+    calib = real.calibrations["imu1"]
+    sim = simulate_array(
+        motion, [calib], "mems", motion.duration_s, rate_hz=105.0, noise=False, truth_rate_hz=0
+    )
+    imu = correct(sim.imus["imu1"], sim.calibrations["imu1"])
+    shift = int(round(calib.time_offset_s * 1e9))
+    errors = []
+    for start_s in (1.0, 6.0, 11.0):
+        t0 = motion.t0_ns + int(start_s * 1e9)
+        s = motion.state(np.array([t0]))
+        R, p, v, w = s.R_world_body[0], s.p_world_body[0], s.v_world[0], s.omega_body[0]
+        r = calib.p_body_imu
+        sub = imu.slice((imu.t_ns + shift >= t0) & (imu.t_ns + shift <= t0 + 5_000_000_000))
+        sub = replace(sub, t_ns=sub.t_ns + shift)  # onto the body clock
+        traj, _ = dead_reckon(
+            sub, t0, R @ calib.R_body_imu, p + R @ r, v + R @ np.cross(w, r), np.zeros(3), np.zeros(3)
+        )
+        end = motion.state(traj.t_ns[-1:])
+        errors.append(np.linalg.norm(traj.p_world_body[-1] - end.p_world_body[0] - end.R_world_body[0] @ r))
+    assert max(errors) < 0.005, errors  # measured 0.3–0.8 mm
+    assert motion.duration_s == pytest.approx(20.0, abs=0.1)
