@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from vimu.eval.metrics import evaluate
 from vimu.eval.trajectory import to_evo
@@ -155,3 +156,14 @@ def test_a_real_imu_at_constant_speed_cannot_set_the_scale(magpie_dir):
     t0 = result.trajectory.t_ns[0]
     gt = seq.ground_truth.interpolate(np.array([t0 - 200_000_000, t0 + 200_000_000]))
     assert np.linalg.norm(np.diff(gt.p_world_body, axis=0)) / 0.4 > 0.25  # it does move: m/s
+    # The fallback keeps the gyro bias the camera's rotations measured before the scale failed
+    # (it used to start from 0): against the truth's, the mean gyro minus the mean rate of
+    # Tango's attitude over the 5 s from the window's start, within 2.5 mrad/s per axis
+    # (measured 0.2–1.8; the bias itself is 6–10 mrad/s).
+    s = source.samples
+    t = s.t_ns[(s.t_ns >= t0 - 1_000_000_000) & (s.t_ns <= t0 + 4_000_000_000)]
+    R = seq.ground_truth.interpolate(t[[0, -1]]).rotations * Rotation.from_matrix(source.R_body_src)
+    truth = s.gyro[np.isin(s.t_ns, t)].mean(axis=0) - (R[0].inv() * R[1]).as_rotvec() / (
+        (t[-1] - t[0]) * 1e-9
+    )
+    np.testing.assert_allclose(result.init["gyro_bias"], truth, atol=2.5e-3)

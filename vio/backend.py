@@ -87,7 +87,10 @@ class BackendParams:
         which the image is still.
     prior_*: sigmas of the first state's prior (rotation rad, position m, velocity m/s when
         stationary / moving, gyro bias rad/s, accel bias m/s²); with a measured
-        ``InitialPrior`` the stationary ones are its floors.
+        ``InitialPrior`` the stationary ones are its floors. prior_gyro_bias_sigma_moving: the
+        gyro bias's when a moving start has no alignment (the fallback starts from the bias the
+        failed alignment measured from the camera's rotations, a few mrad/s off, or from 0; the
+        stationary 2e-3 rad/s is tighter than either, docs/vio.md).
     gravity: m/s² (``MakeSharedU``: world Z up).
     relinearize_threshold, relinearize_skip: iSAM2 relinearization settings.
     factorization: iSAM2's ``"cholesky"`` (fast) or ``"qr"``. After a smoother reset the back
@@ -143,6 +146,7 @@ class BackendParams:
     prior_vel_sigma_static: float = 1e-2
     prior_vel_sigma_moving: float = 1.0
     prior_gyro_bias_sigma: float = 2e-3
+    prior_gyro_bias_sigma_moving: float = 0.01
     prior_accel_bias_sigma: float = 0.1
     gravity: float = GRAVITY
     relinearize_threshold: float = 0.01
@@ -331,7 +335,8 @@ class VioBackend:
         self._kf_since_visual = [0.0]
         self._last_visual_ns = int(t_ns)
         vel_sigma = self.params.prior_vel_sigma_static if stationary else self.params.prior_vel_sigma_moving
-        self._anchor(0, state, vel_sigma, prior)
+        gyro_sigma = None if stationary or prior is not None else self.params.prior_gyro_bias_sigma_moving
+        self._anchor(0, state, vel_sigma, prior, gyro_sigma)
         self.stats["keyframes"] = 1
 
     def restart(self, state: KeyframeState, prior: InitialPrior | None = None) -> None:
@@ -355,9 +360,17 @@ class VioBackend:
             return None
         return InitialPrior(cov_x[:3, :3], cov_v, np.sqrt(np.diag(cov_b)))
 
-    def _anchor(self, i: int, state: KeyframeState, vel_sigma: float, prior: InitialPrior | None) -> None:
+    def _anchor(
+        self,
+        i: int,
+        state: KeyframeState,
+        vel_sigma: float,
+        prior: InitialPrior | None,
+        gyro_sigma: float | None = None,
+    ) -> None:
         """A new smoother whose only factors are priors on X(i), V(i), B(i) at ``state``
-        (velocity σ ``vel_sigma`` m/s, or the measured ``prior``)."""
+        (velocity σ ``vel_sigma`` m/s, or the measured ``prior``; gyro bias σ ``gyro_sigma``
+        rad/s, default ``prior_gyro_bias_sigma``)."""
         params = self.params
         self.smoother = self._new_smoother()
         self.tracks.clear()
@@ -367,7 +380,8 @@ class VioBackend:
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         pose = pose3(state.R_world_src, state.p_world_src)
-        bias_sigma = np.r_[[params.prior_accel_bias_sigma] * 3, [params.prior_gyro_bias_sigma] * 3]
+        gyro_sigma = params.prior_gyro_bias_sigma if gyro_sigma is None else gyro_sigma
+        bias_sigma = np.r_[[params.prior_accel_bias_sigma] * 3, [gyro_sigma] * 3]
         if prior is None:
             pose_noise = gtsam.noiseModel.Diagonal.Sigmas(
                 np.r_[[params.prior_rot_sigma] * 3, [params.prior_pos_sigma] * 3]

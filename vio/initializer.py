@@ -8,7 +8,9 @@
   ``align_window_s`` recovered velocity, gravity, scale and biases; the back end starts from
   them with the alignment's covariances.
 - ``"moving-fallback"``: moving and the alignment failed (or is off): gravity from the mean
-  specific force, zero biases and velocity under a loose prior.
+  specific force, velocity under a loose prior, the accelerometer bias at zero and the gyro
+  bias at zero or, when the alignment got that far, the one its camera rotations measured
+  (under the back end's loose moving-start prior either way).
 
 ``ReinitPolicy`` and ``reinitialize`` are VINS-Mono's failure detection and recovery: when the
 camera stopped constraining the back end (no visual factors for ``max_imu_only_s``, or a speed
@@ -29,7 +31,7 @@ Both return records (``Initialization``, ``Reinitialization``); the pipeline rep
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -147,6 +149,11 @@ def initialize(
             rig.gravity,
         )
     except AlignmentFailed as err:
+        biases = "biases at zero"
+        if err.gyro_bias is not None:  # measured from the camera's rotations before the failure
+            imu = replace(imu, gyro_bias=np.asarray(err.gyro_bias, dtype=float))
+            state = replace(state, gyro_bias=imu.gyro_bias)
+            biases = "the gyro bias from the window's camera rotations, the accelerometer's at zero"
         return Initialization(
             "moving-fallback",
             t0,
@@ -157,7 +164,7 @@ def initialize(
             flow,
             {"failed": str(err)},
             f"{moving} and the visual-inertial alignment failed: {err}. Velocity starts unknown "
-            "under a loose prior and biases at zero; expect a worse start (docs/vio.md)",
+            f"under a loose prior, {biases}; expect a worse start (docs/vio.md)",
         )
     imu = InitialState(
         al.R_world_src, al.gyro_bias, al.accel_bias, al.up_src, False, (int(al.t_window_ns[0]), t0)

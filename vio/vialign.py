@@ -76,7 +76,12 @@ _MIN_TRACKS_PER_FRAME = 8
 
 
 class AlignmentFailed(Exception):
-    """The window cannot be aligned; the message says why (the caller falls back)."""
+    """The window cannot be aligned; the message says why (the caller falls back).
+
+    gyro_bias: (3,) rad/s when the failure came after step 1: the camera's rotations measured
+    it, and they do not depend on the scale that could not be found (None otherwise)."""
+
+    gyro_bias: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -283,14 +288,18 @@ def align(
     _check_translation(frames, p)
 
     gyro_bias = _gyro_bias(imu, t_ns, pim_params, frames, R_src_cam, p.min_tracks, p.pixel_sigma / K[0, 0])
-    inc = _increments(imu, t_ns, pim_params, gyro_bias)
-    rays, tracks = _with_parallax(_rays(inc.R0k, tracks, R_src_cam), tracks, p)
-    centres, features = _sfm(rays, tracks)
-    v0, g0, scale = _linear_alignment(t, inc, centres, p_src_cam, gravity)
-    pos = scale * centres - inc.R0k @ p_src_cam
-    vel = v0 + t[:, None] * g0 + inc.V0k
-    closed = _ClosedForm(t_ns, inc, tracks, pos, vel, g0, scale * features, gyro_bias)
-    return _refine(closed, _Rig(np.asarray(K, dtype=float), R_src_cam, p_src_cam), p)
+    try:
+        inc = _increments(imu, t_ns, pim_params, gyro_bias)
+        rays, tracks = _with_parallax(_rays(inc.R0k, tracks, R_src_cam), tracks, p)
+        centres, features = _sfm(rays, tracks)
+        v0, g0, scale = _linear_alignment(t, inc, centres, p_src_cam, gravity)
+        pos = scale * centres - inc.R0k @ p_src_cam
+        vel = v0 + t[:, None] * g0 + inc.V0k
+        closed = _ClosedForm(t_ns, inc, tracks, pos, vel, g0, scale * features, gyro_bias)
+        return _refine(closed, _Rig(np.asarray(K, dtype=float), R_src_cam, p_src_cam), p)
+    except AlignmentFailed as err:
+        err.gyro_bias = gyro_bias
+        raise
 
 
 def _spaced(t_ns: np.ndarray, interval_s: float) -> np.ndarray:
