@@ -71,13 +71,12 @@ def dead_reckoning_error(seq, motion: SampledMotion, window_s: float = 5.0) -> f
     imu = replace(imu, t_ns=imu.t_ns + int(round(calib.time_offset_s * 1e9)))  # onto the body clock
     worst = 0.0
     for start in np.arange(0.5, motion.duration_s - window_s - 0.5, window_s):
-        # On a sample: dead reckoning starts at the first sample, and the true state must be its.
-        t0 = int(imu.t_ns[np.searchsorted(imu.t_ns, motion.t0_ns + int(start * 1e9))])
+        t0 = motion.t0_ns + int(start * 1e9)
         s = motion.state(np.array([t0]))
         R_wi = s.R_world_body[0] @ calib.R_body_imu
         p_wi = s.p_world_body[0] + s.R_world_body[0] @ calib.p_body_imu
         v_wi = s.v_world[0] + s.R_world_body[0] @ np.cross(s.omega_body[0], calib.p_body_imu)
-        sub = imu.slice((imu.t_ns >= t0) & (imu.t_ns <= t0 + int(window_s * 1e9)))
+        sub = imu.slice(imu.t_ns <= t0 + int(window_s * 1e9))  # the sample before t0 starts it
         traj, _ = dead_reckon(sub, t0, R_wi, p_wi, v_wi, np.zeros(3), np.zeros(3))
         end = motion.state(traj.t_ns[-1:])
         p_true = end.p_world_body[0] + end.R_world_body[0] @ calib.p_body_imu

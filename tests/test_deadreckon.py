@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from test_backend import trajectory
 
+from vimu.core.errors import VimuError
 from vimu.core.types import ImuSamples
 from vimu.datasets.magpie import read_magpie
 from vimu.fusion.array import UnobservableWarning
@@ -25,6 +26,24 @@ def test_exact_imu_reproduces_the_trajectory():
     assert np.abs(traj.p_world_body - p[k]).max() < 0.01
     assert np.abs(vel - v[k]).max() < 0.005
     assert traj.duration_s == pytest.approx(t[-1], abs=1e-6)
+
+
+def test_a_start_between_samples_integrates_from_the_start():
+    """The state given is the state at the start, between two 100 Hz samples: the piece up to
+    the next sample is integrated, not skipped (skipping it applied the state 8 ms late)."""
+    t = np.arange(0.0, 6.0, 1 / 100)
+    R, p, v, a, w = trajectory(t)
+    f = np.einsum("nji,nj->ni", R, a + [0.0, 0.0, 9.81])
+    imu = ImuSamples((t * 1e9).astype(np.int64), w, f, frame="body")
+    start = 3.002  # s, 2 ms after a sample, moving at 0.8 m/s
+    R0, p0, v0, _, _ = trajectory(np.array([start]))
+    traj, _ = dead_reckon(imu, int(start * 1e9), R0[0], p0[0], v0[0], np.zeros(3), np.zeros(3))
+    k = np.searchsorted(t * 1e9, traj.t_ns)
+    assert traj.t_ns[0] == imu.t_ns[301]  # outputs stay on the samples' grid
+    # Measured 2.1 mm; starting the given state at the next sample instead: 14 mm.
+    assert np.abs(traj.p_world_body - p[k]).max() < 0.005
+    with pytest.raises(VimuError, match="before the first sample"):
+        dead_reckon(imu, -1, R0[0], p0[0], v0[0], np.zeros(3), np.zeros(3))
 
 
 @pytest.mark.shared_data

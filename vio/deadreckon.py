@@ -123,10 +123,20 @@ def dead_reckon(
 ) -> tuple[PoseTrajectory, np.ndarray]:
     """Integrate ``samples`` from ``t_start_ns`` with constant biases; poses of ``src`` in world.
 
-    Returns the trajectory at ``out_rate_hz`` (plus the last sample) and the velocities
-    (n, 3) m/s at the same stamps. Sample intervals longer than 1 s are an error (a gap that
-    size is not dead reckoning but guessing).
+    The state given is the one at ``t_start_ns``, which need not be a sample's stamp: the
+    first piece runs from it to the next sample (``imu_pieces``), so a start between samples
+    is not moved to the next one (that moved the state up to a sample period late: at 105 Hz
+    and 0.3 rad/s of rocking, centimetres in 5 s). Returns the trajectory at ``out_rate_hz``
+    from the first sample at or after ``t_start_ns`` (plus the last sample) and the
+    velocities (n, 3) m/s at the same stamps. Sample intervals longer than 1 s are an error
+    (a gap that size is not dead reckoning but guessing).
     """
+    if samples.t_ns.size and t_start_ns < samples.t_ns[0]:
+        raise VimuError(
+            f"the start {t_start_ns} ns is before the first sample ({samples.t_ns[0]} ns)",
+            source=samples.name,
+            field="t_start_ns",
+        )
     sel = samples.t_ns >= t_start_ns
     t = samples.t_ns[sel]
     if t.size < 2:
@@ -140,9 +150,9 @@ def dead_reckon(
     start = gtsam.NavState(
         gtsam.Rot3(np.asarray(R_world_src, float)), np.asarray(p_world_src, float), v_world
     )
-    starts, gyro, accel, dt = imu_pieces(samples, int(t[0]), int(t[-1]))
+    starts, gyro, accel, dt = imu_pieces(samples, int(t_start_ns), int(t[-1]))
     step = int(round(1e9 / out_rate_hz))
-    next_out = t[0]
+    next_out = t[0]  # outputs on the samples' grid, as the run's stamps always were
     stamps, poses, vels = [], [], []
     # GTSAM integrates one piece per call: this loop is the integrator itself. A pose is taken
     # at the start of a piece once per output step, and at the end.
