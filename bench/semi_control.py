@@ -1,7 +1,7 @@
 """The control for the semi-synthetic drives: simulated IMUs along the real drive's path.
 
 For each MagPIE drive and segment of ``vimu synth --imu-from`` (the same segmentation, world,
-camera and clock alignment): the ground truth as a :class:`vimu.fusion.motion.SampledMotion`
+camera and clock alignment), ``vimu.datasets.synth.semi.simulated_along``: the ground truth as a :class:`vimu.fusion.motion.SampledMotion`
 (low-passed, σ ``--smooth`` s), the five-IMU column simulated along it with the drive's Kalibr
 calibrations (``--imus exact``: noise-free; ``mems``: the LSM6DSOX preset's noise and turn-on
 biases), frames rendered along the same motion, then `vimu run`'s defaults with imu1 alone and
@@ -25,12 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vimu.core.sequence import CameraStream
-from vimu.datasets.synth.semi import semi_synthetic
-from vimu.datasets.synth.sequence import RenderedFrames, body_trajectory, camera_poses
+from vimu.datasets.synth.semi import semi_synthetic, simulated_along
 from vimu.fusion.correction import correct
 from vimu.fusion.motion import SampledMotion
-from vimu.fusion.simulate import simulate_array
 from vimu.vio.config import resolve
 from vimu.vio.deadreckon import dead_reckon
 from vimu.vio.imu_source import SingleImu, VirtualImu
@@ -38,30 +35,6 @@ from vimu.vio.pipeline import run_vio
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from semi_common import SOURCES, se3_sim3  # noqa: E402
-
-IMU_RATE_HZ = 105.0  # the LSM6DSOX column's rate on MagPIE
-GT_RATE_HZ = 100.0
-
-
-def control(syn, motion: SampledMotion, imus: str):
-    """The segment ``syn`` with its IMUs simulated along ``motion`` and frames rendered along it."""
-    seq = syn.sequence
-    calibs = [seq.calibrations[f"imu{k}"] for k in range(1, 6)]
-    sim = simulate_array(
-        motion, calibs, "mems", motion.duration_s, rate_hz=IMU_RATE_HZ, noise=imus == "mems", truth_rate_hz=0
-    )
-    cam = seq.cameras["cam0"]
-    end = motion.t0_ns + int(motion.duration_s * 1e9)
-    t_cam = cam.t_ns[(cam.t_ns >= motion.t0_ns) & (cam.t_ns <= end)]
-    frames = RenderedFrames(syn.frames.renderer, *camera_poses(motion, t_cam, cam.model))
-    t_gt = motion.t0_ns + np.arange(0, end - motion.t0_ns, int(1e9 / GT_RATE_HZ), dtype=np.int64)
-    return replace(
-        seq,
-        imus=dict(sim.imus),
-        calibrations=dict(sim.calibrations),
-        cameras={"cam0": CameraStream("cam0", t_cam, frames, cam.model, cam.topic)},
-        ground_truth=body_trajectory(motion.state(t_gt)),
-    )
 
 
 def dead_reckoning_error(seq, motion: SampledMotion, window_s: float = 5.0) -> float:
@@ -105,7 +78,7 @@ def main() -> None:
             gt = syn.sequence.ground_truth
             motion = SampledMotion.from_poses(gt.t_ns, gt.rotations, gt.p_world_body, smooth_s=args.smooth)
             for imus in args.imus:
-                seq = control(syn, motion, imus)
+                seq = simulated_along(syn, imus, smooth_s=args.smooth)
                 dr = dead_reckoning_error(seq, motion) if imus == "exact" else float("nan")
                 for name, spec in SOURCES.items():
                     tic = time.perf_counter()

@@ -8,6 +8,8 @@ The sequence and its virtual source are the session fixture ``hallway_20s`` (tes
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -167,3 +169,31 @@ def test_a_real_imu_at_constant_speed_cannot_set_the_scale(magpie_dir):
         (t[-1] - t[0]) * 1e-9
     )
     np.testing.assert_allclose(result.init["gyro_bias"], truth, atol=2.5e-3)
+
+
+@pytest.mark.shared_data
+def test_simulated_mems_biases_at_constant_speed_set_no_wrong_scale(magpie_dir):
+    """The same window with the IMU column simulated along the truth (LSM6DSOX noise and turn-on
+    biases: imu1's accel bias 0.20 m/s² vertical): the alignment once gave 2.60 ± 0.08 m/s
+    against the truth's 0.33 and the run diverged (555 % of the path). A zero-mean 0.1 m/s²
+    bias prior and 10 m priors on the landmarks at the closed form held the closed form's
+    scale: refined from 0.127×, 0.3× and 1× it, the speed stayed at 0.33, 0.78 and 2.60 m/s.
+    Now the scale is either refused or right."""
+    from vimu.datasets.synth.semi import semi_synthetic, simulated_along
+    from vimu.vio.imu_source import SingleImu
+
+    seq = simulated_along(semi_synthetic(magpie_dir / "talbot_ugv_1")[1], "mems")
+    source = SingleImu.from_sequence(seq, "imu1", "calibration")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the fallback's notice, 0.5 s of VIO is IMU-only
+        result = run_vio(seq, source, progress=False, duration_s=0.5)
+    t0 = result.trajectory.t_ns[0]
+    gt = seq.ground_truth.interpolate(np.array([t0 - 100_000_000, t0 + 100_000_000]))
+    truth = np.linalg.norm(np.diff(gt.p_world_body, axis=0)) / 0.2
+    assert 0.25 < truth < 0.4  # m/s: it does roll
+    aligned = result.init["alignment"]
+    if result.init["method"] == "visual-inertial":
+        assert abs(aligned["speed_m_s"] / truth - 1.0) < 0.1, (aligned, truth)
+    else:
+        assert "metric scale not observable" in aligned["failed"], aligned
+        assert result.init["method"] == "moving-fallback"

@@ -219,13 +219,17 @@ class InitialPrior:
 
     rotation_cov: (3, 3) rad², tangent of ``R_world_src`` in ``src`` (right perturbation, as
     GTSAM's ``Pose3``); only its tilt part is used, yaw is the gauge. velocity_cov: (3, 3)
-    (m/s)², world. bias_sigma: (6,) accel m/s² then gyro rad/s (``ConstantBias`` order).
-    Correlations between attitude, velocity and bias are not carried over.
+    (m/s)², world. gyro_bias_sigma: (3,) rad/s. Correlations between attitude, velocity and
+    bias are not carried over, nor the accelerometer bias's σ: the back end's own
+    ``prior_accel_bias_sigma`` is used. Over a 1 s window the alignment observes the accel bias
+    along the travel poorly (σ up to its own 0.3 m/s² prior), and that loose a prior on the
+    first keyframe, before its landmarks, made the smoother's system indeterminate (the
+    hallway's moving start: a reset at the third keyframe).
     """
 
     rotation_cov: np.ndarray
     velocity_cov: np.ndarray
-    bias_sigma: np.ndarray
+    gyro_bias_sigma: np.ndarray
 
 
 class VioBackend:
@@ -355,10 +359,10 @@ class VioBackend:
         try:
             cov_x = self.smoother.marginalCovariance(X(i))
             cov_v = self.smoother.marginalCovariance(V(i))
-            cov_b = self.smoother.marginalCovariance(B(i))
+            cov_b = self.smoother.marginalCovariance(B(i))  # accel m/s² then gyro rad/s
         except RuntimeError:
             return None
-        return InitialPrior(cov_x[:3, :3], cov_v, np.sqrt(np.diag(cov_b)))
+        return InitialPrior(cov_x[:3, :3], cov_v, np.sqrt(np.diag(cov_b))[3:])
 
     def _anchor(
         self,
@@ -398,7 +402,7 @@ class VioBackend:
             vel_noise = gtsam.noiseModel.Gaussian.Covariance(
                 _floored(prior.velocity_cov, params.prior_vel_sigma_static)
             )
-            bias_sigma = np.maximum(prior.bias_sigma, bias_sigma)
+            bias_sigma[3:] = np.maximum(prior.gyro_bias_sigma, bias_sigma[3:])
         graph.add(gtsam.PriorFactorPose3(X(i), pose, pose_noise))
         graph.add(gtsam.PriorFactorVector(V(i), state.v_world, vel_noise))
         graph.add(gtsam.PriorFactorConstantBias(B(i), bias, gtsam.noiseModel.Diagonal.Sigmas(bias_sigma)))

@@ -175,7 +175,7 @@ def initialize(
         t0,
         state,
         False,
-        InitialPrior(al.rotation_cov, al.velocity_cov, al.bias_sigma),
+        InitialPrior(al.rotation_cov, al.velocity_cov, al.bias_sigma[3:]),
         imu,
         flow,
         al.as_dict(),

@@ -105,10 +105,17 @@ class AlignmentParams:
         0.02 m/s let that through (docs/vio.md).
     max_reproj_px: observations farther than this from the closed-form solution, and
         landmarks outside ``min_depth_m``..``max_depth_m`` in any camera, are left out.
-    pixel_sigma: px, with a Huber loss at ``huber_k`` σ. landmark_prior_sigma: m, a weak prior
-        on every landmark at its closed-form position (loose against a depth's few cm).
+    pixel_sigma: px, with a Huber loss at ``huber_k`` σ. landmark_prior_rel: a weak prior on
+        every landmark at its closed-form position, σ this many times its distance from the
+        first frame. Relative, because an absolute one holds the closed form's scale: with
+        10 m σ on 125 landmarks, a window refined from the closed form at 0.127×, 0.3× and 1×
+        its scale stayed at 0.33, 0.78 and 2.60 m/s (the truth 0.33).
     gyro_bias_sigma, accel_bias_sigma: the refinement's zero-mean bias prior (rad/s, m/s²);
-        the gyro one is loose (turn-on biases of ~1°/s; the window observes it).
+        the gyro one is loose (turn-on biases of ~1°/s; the window observes it), the accel one
+        an LSM6DSOX's ±20 mg zero-g offset with room: over a straight window at near-constant
+        speed 0.1 m/s² let a simulated 0.20 m/s² vertical bias turn 0.33 m/s into 2.60 ±
+        0.08 m/s (with 0.3 and the relative landmark prior: 0.35 ± 0.19, refused). Only the
+        gyro bias σ passes to the back end.
     """
 
     frame_interval_s: float = 0.2
@@ -123,9 +130,9 @@ class AlignmentParams:
     max_depth_m: float = 40.0
     pixel_sigma: float = 1.0
     huber_k: float = 1.345
-    landmark_prior_sigma: float = 10.0
+    landmark_prior_rel: float = 10.0
     gyro_bias_sigma: float = 0.05
-    accel_bias_sigma: float = 0.1
+    accel_bias_sigma: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -595,10 +602,11 @@ def _refine(closed: _ClosedForm, rig: _Rig, p: AlignmentParams) -> Alignment:
     )
     # A weak prior keeps a landmark that Levenberg–Marquardt moves behind a camera (where the
     # projection's Jacobian is zero) from making the system indeterminate, as in the back end.
-    landmark_prior = gtsam.noiseModel.Isotropic.Sigma(3, p.landmark_prior_sigma)
+    reach = p.landmark_prior_rel * np.linalg.norm(f_world - (pos[0] + Rk[0] @ p_src_cam), axis=1)
     for j in landmarks:
         values.insert(L(int(j)), f_world[j])
-        graph.add(gtsam.PriorFactorPoint3(L(int(j)), f_world[j], landmark_prior))
+        prior = gtsam.noiseModel.Isotropic.Sigma(3, float(reach[j]))
+        graph.add(gtsam.PriorFactorPoint3(L(int(j)), f_world[j], prior))
     for k, j, z in zip(tr.frame[ok], tr.track[ok], tr.uv[ok], strict=True):
         graph.add(gtsam.GenericProjectionFactorCal3_S2(z, pixel, X(int(k)), L(int(j)), cal, src_P_cam))
 

@@ -201,3 +201,49 @@ def _gravity_check(imu, calib, gt) -> float | None:
     f_world = pose.rotations.apply(imu.accel[sel] @ calib.R_imu_body)  # IMU → body → world
     up = f_world.mean(axis=0)
     return float(np.degrees(np.arccos(np.clip(up[2] / np.linalg.norm(up), -1.0, 1.0))))
+
+
+def simulated_along(
+    syn: Synthetic, imus: str = "mems", *, smooth_s: float = 0.05, rate_hz: float = 105.0, seed: int = 0
+) -> Sequence:
+    """The control for a ``semi_synthetic`` segment: its five-IMU column simulated along its truth.
+
+    The truth becomes a :class:`vimu.fusion.motion.SampledMotion` (low-passed, σ ``smooth_s``
+    s), ``imu1``..``imu5`` are simulated along it with the segment's Kalibr calibrations at
+    ``rate_hz`` (the column's ~105 Hz; ``imus``: ``"exact"`` noise-free readings, ``"mems"`` the
+    LSM6DSOX preset's noise and turn-on biases), and the frames are rendered along the same
+    motion at the segment's camera stamps, in its world. The ground truth is the motion at
+    100 Hz. Where the real IMUs fail and these do not, what they disagree with is the truth.
+    """
+    from vimu.datasets.synth.sequence import body_trajectory, camera_poses
+    from vimu.fusion.motion import SampledMotion
+    from vimu.fusion.simulate import simulate_array
+
+    if imus not in ("exact", "mems"):
+        raise VimuError(f"imus must be 'exact' or 'mems', not {imus!r}", field="imus")
+    seq = syn.sequence
+    gt = seq.ground_truth
+    motion = SampledMotion.from_poses(gt.t_ns, gt.rotations, gt.p_world_body, smooth_s=smooth_s)
+    calibs = [seq.calibrations[f"imu{k}"] for k in range(1, 6)]
+    sim = simulate_array(
+        motion,
+        calibs,
+        "mems",
+        motion.duration_s,
+        rate_hz=rate_hz,
+        seed=seed,
+        noise=imus == "mems",
+        truth_rate_hz=0,
+    )
+    cam = seq.cameras["cam0"]
+    end = motion.t0_ns + int(motion.duration_s * 1e9)
+    t_cam = cam.t_ns[(cam.t_ns >= motion.t0_ns) & (cam.t_ns <= end)]
+    frames = RenderedFrames(syn.frames.renderer, *camera_poses(motion, t_cam, cam.model))
+    t_gt = motion.t0_ns + np.arange(0, end - motion.t0_ns, 10_000_000, dtype=np.int64)
+    return Sequence(
+        imus=dict(sim.imus),
+        calibrations=dict(sim.calibrations),
+        cameras={"cam0": CameraStream("cam0", t_cam, frames, cam.model, cam.topic)},
+        ground_truth=body_trajectory(motion.state(t_gt)),
+        metadata={**seq.metadata, "generator": f"simulated_along({imus})", "smooth_s": smooth_s},
+    )
