@@ -1,12 +1,13 @@
 """The control for the semi-synthetic drives: simulated IMUs along the real drive's path.
 
 For each MagPIE drive and segment of ``vimu synth --imu-from`` (the same segmentation, world,
-camera and clock alignment), ``vimu.datasets.synth.semi.simulated_along``: the ground truth as a :class:`vimu.fusion.motion.SampledMotion`
-(low-passed, σ ``--smooth`` s), the five-IMU column simulated along it with the drive's Kalibr
-calibrations (``--imus exact``: noise-free; ``mems``: the LSM6DSOX preset's noise and turn-on
-biases), frames rendered along the same motion, then `vimu run`'s defaults with imu1 alone and
-with the virtual IMU of imu1..imu5 (noise from the calibration). Where the real IMUs miss 1 % of
-the path and these do not, what the real ones disagree with is the truth, not the motion.
+camera and clock alignment), ``vimu.datasets.synth.semi.simulated_along``: the ground truth as a
+:class:`vimu.fusion.motion.SampledMotion` (low-passed, σ ``--smooth`` s), the five-IMU column
+simulated along it with the drive's Kalibr calibrations (``--imus exact``: noise-free; ``mems``:
+the LSM6DSOX preset's noise and turn-on biases), frames rendered along the same motion, then
+`vimu run`'s defaults with imu1 alone and with the virtual IMU of imu1..imu5 (noise from the
+calibration). Where the real IMUs miss 1 % of the path and these do not, what the real ones
+disagree with is the truth, not the motion.
 Before the VIO, a consistency check: dead reckoning imu1's exact readings from the true state
 over 5 s windows, the largest position error against the truth.
 

@@ -221,3 +221,10 @@ def test_integrating_exact_imu0_reproduces_the_written_truth_within_1mm_over_60s
     err = np.linalg.norm(p - gt.p_world_body[::2][: len(p)], axis=1)
     assert np.linalg.norm(np.diff(gt.p_world_body, axis=0), axis=1).sum() > 40.0
     assert err.max() < 1e-3, err.max()  # measured: 1.5e-8 m hallway, 1.2e-6 m handheld
+
+
+def test_simulated_along_names_the_imu_kinds_it_knows():
+    from vimu.datasets.synth.semi import simulated_along
+
+    with pytest.raises(VimuError, match="field 'imus'.*'exact' or 'mems'"):
+        simulated_along(None, "tactical")
