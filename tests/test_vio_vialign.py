@@ -171,19 +171,26 @@ def test_a_real_imu_at_constant_speed_cannot_set_the_scale(magpie_dir):
     np.testing.assert_allclose(result.init["gyro_bias"], truth, atol=2.5e-3)
 
 
+@pytest.fixture(scope="module")
+def control_rolling(magpie_dir):
+    """talbot_ugv_1's second segment (it starts rolling at ~0.33 m/s) with the IMU column
+    simulated along its truth: LSM6DSOX noise and turn-on biases, frames along the same motion."""
+    from vimu.datasets.synth.semi import semi_synthetic, simulated_along
+    from vimu.vio.imu_source import SingleImu
+
+    seq = simulated_along(semi_synthetic(magpie_dir / "talbot_ugv_1")[1], "mems")
+    return seq, SingleImu.from_sequence(seq, "imu1", "calibration")
+
+
 @pytest.mark.shared_data
-def test_simulated_mems_biases_at_constant_speed_set_no_wrong_scale(magpie_dir):
+def test_simulated_mems_biases_at_constant_speed_set_no_wrong_scale(control_rolling):
     """The same window with the IMU column simulated along the truth (LSM6DSOX noise and turn-on
     biases: imu1's accel bias 0.20 m/s² vertical): the alignment once gave 2.60 ± 0.08 m/s
     against the truth's 0.33 and the run diverged (555 % of the path). A zero-mean 0.1 m/s²
     bias prior and 10 m priors on the landmarks at the closed form held the closed form's
     scale: refined from 0.127×, 0.3× and 1× it, the speed stayed at 0.33, 0.78 and 2.60 m/s.
     Now the scale is either refused or right."""
-    from vimu.datasets.synth.semi import semi_synthetic, simulated_along
-    from vimu.vio.imu_source import SingleImu
-
-    seq = simulated_along(semi_synthetic(magpie_dir / "talbot_ugv_1")[1], "mems")
-    source = SingleImu.from_sequence(seq, "imu1", "calibration")
+    seq, source = control_rolling
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the fallback's notice, 0.5 s of VIO is IMU-only
         result = run_vio(seq, source, progress=False, duration_s=0.5)
@@ -197,3 +204,17 @@ def test_simulated_mems_biases_at_constant_speed_set_no_wrong_scale(magpie_dir):
     else:
         assert "metric scale not observable" in aligned["failed"], aligned
         assert result.init["method"] == "moving-fallback"
+
+
+@pytest.mark.shared_data
+def test_the_moving_fallback_starts_without_a_smoother_reset(control_rolling):
+    """The fallback's first keyframes (velocity known to 1 m/s, IMU factors of µrad σ) made
+    iSAM2's Cholesky fail as indeterminate at the second keyframe: a smoother reset in every
+    run of this segment. It starts on QR now."""
+    seq, source = control_rolling
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = run_vio(seq, source, progress=False, duration_s=6.0)
+    assert result.init["method"] == "moving-fallback"
+    assert result.vision.smoother_resets == 0
+    assert result.vision.visual_fraction >= 0.8, result.vision  # landmarks from the 4th keyframe

@@ -93,13 +93,13 @@ class BackendParams:
         stationary 2e-3 rad/s is tighter than either, docs/vio.md).
     gravity: m/s² (``MakeSharedU``: world Z up).
     relinearize_threshold, relinearize_skip: iSAM2 relinearization settings.
-    factorization: iSAM2's ``"cholesky"`` (fast) or ``"qr"``. After a smoother reset the back
-        end continues on QR whatever this says: keyframes a frame apart on a quiet virtual IMU
-        give IMU factors of σ 6e-6 rad against priors of 1e-2, and Cholesky of that Hessian
-        (the factors' condition number squared) failed as indeterminate at every keyframe
-        (46 smoother resets in 3 s, ``tests/test_vio_hallway.py``'s moving start); QR, on the
-        factors themselves, ran it without one. QR costs ~2-3× the smoother time, hence not
-        the default.
+    factorization: iSAM2's ``"cholesky"`` (fast) or ``"qr"``. After a smoother reset, and from
+        the start of a moving fallback (no alignment prior), the back end runs on QR whatever
+        this says: keyframes a frame apart on a quiet virtual IMU give IMU factors of σ 6e-6
+        rad against priors of 1e-2, and Cholesky of that Hessian (the factors' condition number
+        squared) failed as indeterminate at every keyframe (46 smoother resets in 3 s,
+        ``tests/test_vio_hallway.py``'s moving start); QR, on the factors themselves, ran it
+        without one. QR costs ~2-3× the smoother time, hence not the default.
     estimate_time_offset: estimate the camera's clock offset online and put the keyframes on
         the IMU clock (``vimu.vio.timeoffset``); max_time_offset_s: its search range ±, s.
     estimate_intrinsics: refine fx, fy, cx, cy, k1 of a radtan camera online from fast turns
@@ -340,6 +340,10 @@ class VioBackend:
         self._last_visual_ns = int(t_ns)
         vel_sigma = self.params.prior_vel_sigma_static if stationary else self.params.prior_vel_sigma_moving
         gyro_sigma = None if stationary or prior is not None else self.params.prior_gyro_bias_sigma_moving
+        if not stationary and prior is None:
+            # The moving fallback: a velocity known to 1 m/s beside IMU factors of µrad σ is
+            # the Hessian Cholesky fails on at the first keyframes (``factorization``).
+            self._robust = True
         self._anchor(0, state, vel_sigma, prior, gyro_sigma)
         self.stats["keyframes"] = 1
 
