@@ -91,7 +91,8 @@ def test_vio_started_while_accelerating_matches_the_stationary_start(hallway_20s
     ate_moving, pct_moving = _ate(seq, moving, from_ns)
     ate_still, _ = _ate(seq, still, from_ns)
     # The same stretch (from 3.5 s), SE(3)-aligned: started mid-motion it is as good as the
-    # run that initialized standing still (measured 0.049 against 0.062 m).
+    # run that initialized standing still (measured 6.2 against 4.8 mm; 5.8 with the 0.1 m/s²
+    # accelerometer-bias prior).
     assert ate_moving <= 1.5 * ate_still, (ate_moving, ate_still)
     assert pct_moving <= 1.0, pct_moving
 
