@@ -211,7 +211,8 @@ def test_simulated_mems_biases_at_constant_speed_set_no_wrong_scale(control_roll
 def test_the_moving_fallback_starts_without_a_smoother_reset(control_rolling):
     """The fallback's first keyframes (velocity known to 1 m/s, IMU factors of µrad σ) made
     iSAM2's Cholesky fail as indeterminate at the second keyframe: a smoother reset in every
-    run of this segment. It starts on QR now."""
+    run of this segment. It starts on QR now, and moves to Cholesky before the first
+    marginalization (QR's updates cost ~12× there)."""
     seq, source = control_rolling
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -219,3 +220,4 @@ def test_the_moving_fallback_starts_without_a_smoother_reset(control_rolling):
     assert result.init["method"] == "moving-fallback"
     assert result.vision.smoother_resets == 0
     assert result.vision.visual_fraction >= 0.8, result.vision  # landmarks from the 4th keyframe
+    assert 2.0 < result.stats["qr_start_s"] <= 3.0  # the lag, 3 s

@@ -93,13 +93,14 @@ class BackendParams:
         stationary 2e-3 rad/s is tighter than either, docs/vio.md).
     gravity: m/s² (``MakeSharedU``: world Z up).
     relinearize_threshold, relinearize_skip: iSAM2 relinearization settings.
-    factorization: iSAM2's ``"cholesky"`` (fast) or ``"qr"``. After a smoother reset, and from
-        the start of a moving fallback (no alignment prior), the back end runs on QR whatever
-        this says: keyframes a frame apart on a quiet virtual IMU give IMU factors of σ 6e-6
-        rad against priors of 1e-2, and Cholesky of that Hessian (the factors' condition number
-        squared) failed as indeterminate at every keyframe (46 smoother resets in 3 s,
-        ``tests/test_vio_hallway.py``'s moving start); QR, on the factors themselves, ran it
-        without one. QR costs ~2-3× the smoother time, hence not the default.
+    factorization: iSAM2's ``"cholesky"`` (fast) or ``"qr"``. After a smoother reset, and over
+        a moving fallback's first lag window (no alignment prior; then its factors move onto
+        Cholesky), the back end runs on QR whatever this says: keyframes a frame apart on a
+        quiet virtual IMU give IMU factors of σ 6e-6 rad against priors of 1e-2, and Cholesky
+        of that Hessian (the factors' condition number squared) failed as indeterminate at
+        every keyframe (46 smoother resets in 3 s, ``tests/test_vio_hallway.py``'s moving
+        start); QR, on the factors themselves, ran it without one. QR costs 2-12× the
+        smoother time, hence not the default.
     estimate_time_offset: estimate the camera's clock offset online and put the keyframes on
         the IMU clock (``vimu.vio.timeoffset``); max_time_offset_s: its search range ±, s.
     estimate_intrinsics: refine fx, fy, cx, cy, k1 of a radtan camera online from fast turns
@@ -283,7 +284,7 @@ class VioBackend:
         self._live: set[int] = set()  # landmarks in the smoother's window
         self.n_landmarks = 0
         self.estimate = gtsam.Values()
-        self.stats: dict[str, int | dict[str, float]] = {
+        self.stats: dict[str, int | float | dict[str, float]] = {
             "keyframes": 0,
             "landmarks": 0,
             "projection_factors": 0,
@@ -300,6 +301,8 @@ class VioBackend:
         self._last_uv: dict[int, np.ndarray] = {}
         self._last_f_mean: np.ndarray | None = None
         self._robust = self.params.factorization == "qr"  # QR from the first reset on
+        # The moving fallback's updates while it starts on QR, replayed onto Cholesky (_to_cholesky).
+        self._qr_start: list[tuple[gtsam.NonlinearFactorGraph, dict[int, float]]] | None = None
 
     # -- smoother ---------------------------------------------------------------------------
 
@@ -340,10 +343,12 @@ class VioBackend:
         self._last_visual_ns = int(t_ns)
         vel_sigma = self.params.prior_vel_sigma_static if stationary else self.params.prior_vel_sigma_moving
         gyro_sigma = None if stationary or prior is not None else self.params.prior_gyro_bias_sigma_moving
-        if not stationary and prior is None:
+        if not stationary and prior is None and not self._robust and self.params.smoother == "incremental":
             # The moving fallback: a velocity known to 1 m/s beside IMU factors of µrad σ is
-            # the Hessian Cholesky fails on at the first keyframes (``factorization``).
+            # the Hessian Cholesky fails on at the first keyframes (``factorization``). QR
+            # until the first lag window is full, then the same factors on Cholesky.
             self._robust = True
+            self._qr_start = []
         self._anchor(0, state, vel_sigma, prior, gyro_sigma)
         self.stats["keyframes"] = 1
 
@@ -355,6 +360,7 @@ class VioBackend:
         if prior is None:
             prior = self._marginals(i)
         self.states[i] = state
+        self._qr_start = None
         self._anchor(i, state, self.params.prior_vel_sigma_moving, prior)
 
     def _marginals(self, i: int) -> InitialPrior | None:
@@ -423,6 +429,8 @@ class VioBackend:
             timestamps.insert((key, stamp))
         self.smoother.update(graph, values, timestamps)
         self.estimate = self.smoother.calculateEstimate()
+        if self._qr_start is not None:
+            self._qr_start.append((graph, dict.fromkeys(keys, stamp)))
 
     def _add_calibration(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
         """K(0) at the current calibration, with a prior of the written calibration's spread."""
@@ -737,6 +745,8 @@ class VioBackend:
     def _update(
         self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict[int, float]
     ) -> None:
+        if self._qr_start is not None and max(stamps.values(), default=0.0) > self.params.lag_s:
+            self._to_cholesky()  # before this update marginalizes anything
         timestamps = FixedLagSmootherKeyTimestampMap()
         for key, s in stamps.items():
             timestamps.insert((key, s))
@@ -747,7 +757,33 @@ class VioBackend:
             self.last_error = str(err)
             self._reset()
             return
+        if self._qr_start is not None:
+            self._qr_start.append((graph, stamps))
         self._refresh_states()
+
+    def _to_cholesky(self) -> None:
+        """End the moving fallback's QR start: every factor so far, at the current estimate, on a
+        Cholesky smoother. Nothing is marginalized yet, so nothing is lost; QR cost ~12× the
+        smoother time of Cholesky there (docs/vio.md). Stays on QR if Cholesky still fails."""
+        updates, self._qr_start = self._qr_start, None
+        graph = gtsam.NonlinearFactorGraph()
+        stamps: dict[int, float] = {}
+        for g, s in updates:
+            graph.push_back(g)
+            stamps.update(s)  # a re-stamped key keeps its latest stamp
+        timestamps = FixedLagSmootherKeyTimestampMap()
+        for key, s in stamps.items():
+            timestamps.insert((key, s))
+        self._robust = False
+        smoother = self._new_smoother()
+        try:
+            smoother.update(graph, gtsam.Values(self.estimate), timestamps)
+            estimate = smoother.calculateEstimate()
+        except RuntimeError:
+            self._robust = True
+            return
+        self.smoother, self.estimate = smoother, estimate
+        self.stats["qr_start_s"] = float(max(stamps.values()))
 
     def _refresh_states(self) -> None:
         """Copy the smoother's estimate of every keyframe still in the window (and of K)."""
@@ -774,5 +810,6 @@ class VioBackend:
         """Restart the smoother at the newest keyframe with loose priors from its last estimate."""
         self.stats["smoother_resets"] += 1
         self._robust = True
+        self._qr_start = None
         # The estimate was sound until the update failed: a tight velocity prior keeps it.
         self._anchor(len(self.t_ns) - 1, self.states[-1], 0.1, None)
