@@ -21,7 +21,6 @@ import argparse
 import sys
 import time
 import warnings
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +29,7 @@ from vimu.datasets.synth.semi import semi_synthetic, simulated_along
 from vimu.fusion.correction import correct
 from vimu.fusion.motion import SampledMotion
 from vimu.vio.config import resolve
-from vimu.vio.deadreckon import dead_reckon
+from vimu.vio.deadreckon import errors_along_motion
 from vimu.vio.imu_source import SingleImu, VirtualImu
 from vimu.vio.pipeline import run_vio
 
@@ -41,21 +40,10 @@ from semi_common import SOURCES, se3_sim3  # noqa: E402
 def dead_reckoning_error(seq, motion: SampledMotion, window_s: float = 5.0) -> float:
     """m: the largest end error of imu1 dead-reckoned from the true state over ``window_s`` windows."""
     calib = seq.calibrations["imu1"]
-    imu = correct(seq.imus["imu1"], calib)
-    imu = replace(imu, t_ns=imu.t_ns + int(round(calib.time_offset_s * 1e9)))  # onto the body clock
-    worst = 0.0
-    for start in np.arange(0.5, motion.duration_s - window_s - 0.5, window_s):
-        t0 = motion.t0_ns + int(start * 1e9)
-        s = motion.state(np.array([t0]))
-        R_wi = s.R_world_body[0] @ calib.R_body_imu
-        p_wi = s.p_world_body[0] + s.R_world_body[0] @ calib.p_body_imu
-        v_wi = s.v_world[0] + s.R_world_body[0] @ np.cross(s.omega_body[0], calib.p_body_imu)
-        sub = imu.slice(imu.t_ns <= t0 + int(window_s * 1e9))  # the sample before t0 starts it
-        traj, _ = dead_reckon(sub, t0, R_wi, p_wi, v_wi, np.zeros(3), np.zeros(3))
-        end = motion.state(traj.t_ns[-1:])
-        p_true = end.p_world_body[0] + end.R_world_body[0] @ calib.p_body_imu
-        worst = max(worst, float(np.linalg.norm(traj.p_world_body[-1] - p_true)))
-    return worst
+    starts = motion.t0_ns + (np.arange(0.5, motion.duration_s - window_s - 0.5, window_s) * 1e9).astype(
+        np.int64
+    )
+    return float(errors_along_motion(correct(seq.imus["imu1"], calib), calib, motion, starts, window_s).max())
 
 
 def main() -> None:

@@ -184,12 +184,10 @@ def test_imu_simulated_along_a_recorded_truth_dead_reckons_back_to_it(magpie_dir
     """Tango's truth of talbot_ugv_1 (first 20 s) as a SampledMotion; imu1's exact readings
     along it, dead-reckoned from the true state over 5 s windows, end within 5 mm of the truth.
     (Rates differenced from the raw poses at the IMU's stamps drift 6–40 cm there.)"""
-    from dataclasses import replace
-
     from vimu.datasets.magpie import read_magpie
     from vimu.fusion.correction import correct
     from vimu.fusion.simulate import simulate_array
-    from vimu.vio.deadreckon import dead_reckon
+    from vimu.vio.deadreckon import errors_along_motion
 
     real = read_magpie(magpie_dir / "talbot_ugv_1")
     gt = real.ground_truth.slice(real.ground_truth.t_ns <= real.ground_truth.t_ns[0] + 20_000_000_000)
@@ -199,19 +197,7 @@ def test_imu_simulated_along_a_recorded_truth_dead_reckons_back_to_it(magpie_dir
         motion, [calib], "mems", motion.duration_s, rate_hz=105.0, noise=False, truth_rate_hz=0
     )
     imu = correct(sim.imus["imu1"], sim.calibrations["imu1"])
-    shift = int(round(calib.time_offset_s * 1e9))
-    errors = []
-    for start_s in (1.0, 6.0, 11.0):
-        t0 = motion.t0_ns + int(start_s * 1e9)
-        s = motion.state(np.array([t0]))
-        R, p, v, w = s.R_world_body[0], s.p_world_body[0], s.v_world[0], s.omega_body[0]
-        r = calib.p_body_imu
-        sub = imu.slice((imu.t_ns + shift >= t0) & (imu.t_ns + shift <= t0 + 5_000_000_000))
-        sub = replace(sub, t_ns=sub.t_ns + shift)  # onto the body clock
-        traj, _ = dead_reckon(
-            sub, t0, R @ calib.R_body_imu, p + R @ r, v + R @ np.cross(w, r), np.zeros(3), np.zeros(3)
-        )
-        end = motion.state(traj.t_ns[-1:])
-        errors.append(np.linalg.norm(traj.p_world_body[-1] - end.p_world_body[0] - end.R_world_body[0] @ r))
+    starts = motion.t0_ns + np.array([1, 6, 11]) * 1_000_000_000
+    errors = errors_along_motion(imu, calib, motion, starts, 5.0)
     assert max(errors) < 0.005, errors  # measured 0.3–0.8 mm
     assert motion.duration_s == pytest.approx(20.0, abs=0.1)

@@ -13,6 +13,7 @@ which is eq. 11 summed exactly over the samples. One preintegration from the sta
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import gtsam
 import numpy as np
@@ -21,8 +22,11 @@ from scipy.spatial.transform import Rotation
 from vimu.core.constants import GRAVITY
 from vimu.core.errors import VimuError
 from vimu.core.sequence import PoseTrajectory
-from vimu.core.types import ImuSamples
+from vimu.core.types import ImuCalibration, ImuSamples
 from vimu.vio.preintegration import imu_params, imu_pieces
+
+if TYPE_CHECKING:
+    from vimu.fusion.motion import Motion
 
 # A window counts as stationary when the means of its fifths agree within these per axis:
 # vibration (a MAV's rotors, a robot's motors) averages out, rotation and acceleration do not.
@@ -246,3 +250,31 @@ def drift_against_ground_truth(
         path,
         traj,
     )
+
+
+def errors_along_motion(
+    imu: ImuSamples, calib: ImuCalibration, motion: Motion, starts_ns: np.ndarray, window_s: float = 5.0
+) -> np.ndarray:
+    """m, (k,): ``imu`` dead-reckoned from ``motion``'s true state at each of ``starts_ns``
+    (body clock) for ``window_s``, the end position's error against the motion.
+
+    imu: the corrected readings (``vimu.fusion.correction.correct``) of ``calib``'s IMU, on its
+    own clock (``calib.time_offset_s`` puts it on the body's). The start state is the IMU's
+    own: attitude ``R_world_body R_body_imu``, position and velocity at its lever arm, biases
+    zero. A check that an IMU and a truth agree before VIO is judged on them: readings
+    simulated along a :class:`vimu.fusion.motion.SampledMotion` come back to it within
+    millimetres, rates differenced from recorded poses drift by decimetres.
+    """
+    imu = replace(imu, t_ns=imu.t_ns + int(round(calib.time_offset_s * 1e9)))
+    r = calib.p_body_imu
+    errors = []
+    for t0 in np.asarray(starts_ns, dtype=np.int64):
+        s = motion.state(np.array([t0]))
+        R, p, v, w = s.R_world_body[0], s.p_world_body[0], s.v_world[0], s.omega_body[0]
+        sub = imu.slice(imu.t_ns <= t0 + int(window_s * 1e9))  # the sample before t0 starts it
+        traj, _ = dead_reckon(
+            sub, int(t0), R @ calib.R_body_imu, p + R @ r, v + R @ np.cross(w, r), np.zeros(3), np.zeros(3)
+        )
+        end = motion.state(traj.t_ns[-1:])
+        errors.append(np.linalg.norm(traj.p_world_body[-1] - end.p_world_body[0] - end.R_world_body[0] @ r))
+    return np.array(errors)
