@@ -67,7 +67,7 @@ def main() -> None:
             gt = syn.sequence.ground_truth
             motion = SampledMotion.from_poses(gt.t_ns, gt.rotations, gt.p_world_body, smooth_s=args.smooth)
             for imus in args.imus:
-                seq = simulated_along(syn, imus, smooth_s=args.smooth)
+                seq = simulated_along(syn, imus, motion=motion)
                 dr = dead_reckoning_error(seq, motion) if imus == "exact" else float("nan")
                 for name, spec in SOURCES.items():
                     tic = time.perf_counter()

@@ -34,6 +34,7 @@ from vimu.datasets.synth.sequence import RenderedFrames, Synthetic
 from vimu.datasets.synth.world import ROBOT_HEIGHT, realsense_color_camera, room_world
 from vimu.fusion.correction import correct, detect_static_window
 from vimu.fusion.extrinsics import align_gt_imu
+from vimu.fusion.motion import SampledMotion
 
 
 @dataclass(frozen=True)
@@ -204,7 +205,13 @@ def _gravity_check(imu, calib, gt) -> float | None:
 
 
 def simulated_along(
-    syn: Synthetic, imus: str = "mems", *, smooth_s: float = 0.05, rate_hz: float = 105.0, seed: int = 0
+    syn: Synthetic,
+    imus: str = "mems",
+    *,
+    smooth_s: float = 0.05,
+    rate_hz: float = 105.0,
+    seed: int = 0,
+    motion: SampledMotion | None = None,
 ) -> Sequence:
     """The control for a ``semi_synthetic`` segment: its five-IMU column simulated along its truth.
 
@@ -214,16 +221,17 @@ def simulated_along(
     LSM6DSOX preset's noise and turn-on biases), and the frames are rendered along the same
     motion at the segment's camera stamps, in its world. The ground truth is the motion at
     100 Hz. Where the real IMUs fail and these do not, what they disagree with is the truth.
+    motion: that SampledMotion if the caller already built it (then ``smooth_s`` is unused).
     """
     from vimu.datasets.synth.sequence import body_trajectory, camera_poses
-    from vimu.fusion.motion import SampledMotion
     from vimu.fusion.simulate import simulate_array
 
     if imus not in ("exact", "mems"):
         raise VimuError(f"imus must be 'exact' or 'mems', not {imus!r}", field="imus")
     seq = syn.sequence
     gt = seq.ground_truth
-    motion = SampledMotion.from_poses(gt.t_ns, gt.rotations, gt.p_world_body, smooth_s=smooth_s)
+    if motion is None:
+        motion = SampledMotion.from_poses(gt.t_ns, gt.rotations, gt.p_world_body, smooth_s=smooth_s)
     calibs = [seq.calibrations[f"imu{k}"] for k in range(1, 6)]
     sim = simulate_array(
         motion,
