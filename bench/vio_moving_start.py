@@ -3,8 +3,8 @@
 For every folder (e.g. `vimu synth --preset realsense --duration 60 --seed K` outputs), start
 and source (imu0 alone, the virtual IMU of imu1..imu5): ``--duration`` s of VIO from that start
 (``run.start_s``), how it started (still, aligned, the moving fallback), the angle the
-alignment's refinement moved gravity from its closed form, ATE after SE(3) alignment over the
-run, and its vision health. One table row per run.
+alignment's refinement moved gravity from its closed form, the camera clock it estimated from
+the window (–: none), ATE after SE(3) alignment over the run, and its vision health. One table row per run.
 
     OPENBLAS_NUM_THREADS=1 python bench/vio_moving_start.py RS0 RS1 ... --starts 10,30 --duration 10
 """
@@ -33,10 +33,10 @@ def main() -> None:
     ap.add_argument("--sources", default="imu0,virtual", help=f"comma-separated, of {sorted(SOURCES)}")
     args = ap.parse_args()
     print(
-        "| data | start [s] | source | init | gravity moved [deg] | aligned speed [m/s] | ATE [% path] "
-        "| visual | reinit | resets | wall [s] |"
+        "| data | start [s] | source | init | camera clock [ms] | gravity moved [deg] | aligned speed [m/s] "
+        "| ATE [% path] | visual | reinit | resets | wall [s] |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for folder in args.folders:
         for start in (float(s) for s in args.starts.split(",")):
             for name in args.sources.split(","):
@@ -51,11 +51,13 @@ def main() -> None:
                 aligned, v = result.init.get("alignment", {}), result.vision
                 moved = aligned.get("closed_form", {}).get("gravity_to_refined_deg")
                 speed = aligned.get("speed_m_s")
+                clock = result.init["time_offset_s"]
                 cells = [
                     Path(folder).name,
                     f"{start:g}",
                     name,
                     result.init["method"],
+                    "–" if clock is None else f"{1e3 * clock:+.1f}",
                     "–" if moved is None else f"{moved:.1f}",
                     "–" if speed is None else f"{speed:.3f} ± {aligned['speed_sigma_m_s']:.3f}",
                     f"{m.ate_rmse_pct_of_path:.2f}",

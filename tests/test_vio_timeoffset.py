@@ -56,6 +56,32 @@ def test_time_offset_recovered_from_pans(true_offset_s):
     assert est.offset_s == pytest.approx(true_offset_s, abs=1e-3)
 
 
+def test_offset_sigma_matches_the_scatter_over_short_windows():
+    """The σ a moving start's significance test uses (``offset_sigma_s``), over 40 windows of
+    2 s pans (0.1 rad of rotation is enough to estimate): the errors scatter about as σ says
+    (measured: their standard deviation is 1.31 σ; a σ off by √2 either way leaves the band)."""
+    true_offset_s = -0.0139
+    t_imu = np.arange(0.0, 12.0, 0.005)
+    R_src_cam = Rotation.from_rotvec(np.radians([0.2, -0.2, 0.1])).as_matrix()
+    z = []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        gyro = _rate(t_imu) + [0.01, -0.004, 0.002] + rng.normal(0.0, 1.7e-4 * np.sqrt(200), (len(t_imu), 3))
+        imu = ImuSamples((t_imu * 1e9).astype(np.int64), gyro, np.zeros_like(gyro), "src", "imu0")
+        points = rng.normal(0.0, 1.0, (300, 3)) * [3, 3, 1] + [0, 0, 4]
+        est = TimeOffsetEstimator(imu, R_src_cam, min_rotation_rad=0.1)
+        start = rng.uniform(0.5, 9.0)
+        for t_cam in np.arange(start, start + 2.0, 0.05):
+            pc = points @ (_attitude(np.array([t_cam + true_offset_s]))[0].as_matrix() @ R_src_cam)
+            xy = pc[:, :2] / pc[:, 2:] + rng.normal(0.0, 0.5 / 640, (300, 2))
+            est.add_frame(int(t_cam * 1e9), np.arange(300), xy)
+            if est.history:
+                break
+        assert est.history, f"no estimate in window {seed}"
+        z.append((est.offset_s - true_offset_s) / est.offset_sigma_s)
+    assert 1.0 < np.std(z) < 1.7 and abs(np.mean(z)) < 0.6, (np.mean(z), np.std(z))
+
+
 def _state(speed: float = 0.5) -> KeyframeState:
     return KeyframeState(0, np.eye(3), np.zeros(3), np.array([speed, 0.0, 0.0]), np.zeros(3), np.zeros(3))
 

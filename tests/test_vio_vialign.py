@@ -20,7 +20,7 @@ from vimu.vio.frontend import FrontEnd
 from vimu.vio.health import VisionHealthWarning
 from vimu.vio.pipeline import run_vio
 from vimu.vio.preintegration import noise_used
-from vimu.vio.vialign import AlignmentFailed, align
+from vimu.vio.vialign import AlignmentFailed, AlignmentParams, align
 
 START_S = 3.5  # accelerating: 1.5 s into the 2 s ramp
 
@@ -87,6 +87,7 @@ def test_vio_started_while_accelerating_matches_the_stationary_start(hallway_20s
         moving = run_vio(seq, source, start_s=START_S, duration_s=12.0, progress=False)
     still = run_vio(seq, source, duration_s=START_S + 12.0, progress=False)
     assert moving.init["method"] == "visual-inertial" and still.init["method"] == "stationary"
+    assert moving.init["time_offset_s"] is None  # the clock is exact; the window does not show it
     assert moving.timing["alignment"] > 0 and moving.stats["smoother_resets"] == 0
     ate_moving, pct_moving = _ate(seq, moving, from_ns)
     ate_still, _ = _ate(seq, still, from_ns)
@@ -221,3 +222,50 @@ def test_the_moving_fallback_starts_without_a_smoother_reset(control_rolling):
     assert result.vision.smoother_resets == 0
     assert result.vision.visual_fraction >= 0.8, result.vision  # landmarks from the 4th keyframe
     assert 2.0 < result.stats["qr_start_s"] <= 3.0  # the lag, 3 s
+
+
+@pytest.fixture(scope="module")
+def handheld_wrong_clock():
+    """12 s of the `realsense` preset, seed 0: hand-held, its camera clock written 13.9 ms off
+    the IMU's (one of the preset's calibration errors); 10 s in, the camera turns nearly on
+    the spot (0.06 m/s)."""
+    from conftest import render_frames_once
+
+    from vimu.datasets.synth.sequence import SynthConfig, synthesize
+    from vimu.vio.imu_source import VirtualImu
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the virtual IMU's unobservable-axis notice
+        syn = synthesize(SynthConfig(preset="realsense", duration_s=12.0, seed=0))
+        render_frames_once(syn.sequence)
+        source = VirtualImu.from_sequence(syn.sequence, [f"imu{k}" for k in range(1, 6)], "calibration")
+    return syn, source
+
+
+def test_a_moving_start_estimates_the_camera_clock_before_aligning(handheld_wrong_clock):
+    """Aligned on the written clock the refinement tilted gravity ~19° from the truth (the
+    closed form was within 1°) and the run diverged; the window's own rotations give the clock."""
+    syn, source = handheld_wrong_clock
+    seq = syn.sequence
+    true_td = syn.settings["realism"]["camera"]["errors"]["time_offset_true_s"]
+    runs = {}
+    for name, params in (
+        ("window", AlignmentParams()),
+        ("written", AlignmentParams(clock_min_rotation_rad=None)),
+    ):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the alignment's notice; 0.1 s of VIO is short
+            runs[name] = run_vio(
+                seq, source, start_s=10.0, duration_s=0.1, progress=False, alignment_params=params
+            )
+    window, written = runs["window"], runs["written"]
+    assert window.init["method"] == written.init["method"] == "visual-inertial"
+    td = window.init["time_offset_s"]
+    assert abs(td - true_td) < 1.5e-3, (td, true_td)
+    assert written.init["time_offset_s"] is None
+    # The first keyframe is on the IMU clock, as the pipeline puts every later one.
+    assert window.trajectory.t_ns[0] - round(td * 1e9) in seq.cameras["cam0"].t_ns
+    t0 = np.array([written.trajectory.t_ns[0]])
+    up_true = (syn.motion.state(t0).R_world_body[-1] @ source.R_body_src).T @ np.array([0.0, 0.0, 1.0])
+    assert _angle_deg(np.asarray(window.init["up_src"]), up_true) < 3.0
+    assert _angle_deg(np.asarray(written.init["up_src"]), up_true) > 10.0  # what the written clock did

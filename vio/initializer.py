@@ -39,6 +39,7 @@ from vimu.core.types import ImuSamples, NoiseDensities
 from vimu.vio.backend import InitialPrior, KeyframeState
 from vimu.vio.deadreckon import InitialState, initial_state
 from vimu.vio.frontend import FrameObservations
+from vimu.vio.timeoffset import TimeOffsetEstimator
 from vimu.vio.vialign import AlignmentFailed, AlignmentParams, align
 
 
@@ -64,7 +65,9 @@ class Initialization:
     back end's fixed sigmas). imu: the IMU window's stillness test and means. image_flow_px:
     80th percentile of the window's feature motion (None: too few tracks). alignment: the
     alignment's summary, or ``{"failed": reason}``. message: why the start is not a still one
-    (None when it is), for the user.
+    (None when it is), for the user. time_offset_s: the camera clock's offset (``t_imu = t_cam +
+    td``) estimated from the alignment window, which ``t_ns`` and the aligned frames are on
+    (None: not estimated, ``t_ns`` on the camera clock).
     """
 
     method: str
@@ -76,6 +79,7 @@ class Initialization:
     image_flow_px: float | None
     alignment: dict = field(default_factory=dict)
     message: str | None = None
+    time_offset_s: float | None = None
 
     def as_dict(self) -> dict:
         return {
@@ -83,6 +87,7 @@ class Initialization:
             **self.imu.as_dict(),
             "window_image_flow_px": self.image_flow_px,
             "alignment": self.alignment,
+            "time_offset_s": self.time_offset_s,
         }
 
 
@@ -114,6 +119,7 @@ def initialize(
     zupt_flow_px: float,
     track_from: Callable[[int], list[FrameObservations]],
     alignment_params: AlignmentParams | None = None,
+    max_time_offset_s: float | None = None,
     name: str = "imu",
 ) -> Initialization:
     """The initialization at ``t0`` (the first keyframe).
@@ -121,8 +127,10 @@ def initialize(
     window: the front end's frames of ``[t0 − init_window_s, t0]``, ``t0`` last. track_from:
     ``t_start_ns → frames of [t_start_ns, t0]`` tracked afresh (a front end only goes forward,
     and the alignment wants more frames than the stillness test); the caller carries on with
-    the front end it used.
+    the front end it used. max_time_offset_s: the camera clock's search range ± for a moving
+    start (None: the clock is not estimated; ``AlignmentParams.clock_min_rotation_rad``).
     """
+    p = alignment_params or AlignmentParams()
     imu = initial_state(rig.imu, t0, init_window_s, rig.gravity)
     # At constant velocity the IMU is as quiet as at rest: the images of the window decide.
     flow = image_flow(window[:-1])
@@ -132,31 +140,31 @@ def initialize(
     if imu.stationary:
         return Initialization("stationary", t0, state, True, None, imu, flow)
     moving = f"{name}: the vehicle moves during initialization (image flow {_px(flow)})"
+    offset_s = None
     try:
         if align_window_s is None:
             raise AlignmentFailed("it is off (align_window_s=None)")
         frames = list(window)
         if align_window_s > init_window_s:
             frames = track_from(max(t0 - int(align_window_s * 1e9), int(rig.imu.t_ns[0])))
-        al = align(
-            [w for w in frames if w.t_ns >= t0 - int(align_window_s * 1e9)],
-            rig.imu,
-            rig.noise,
-            rig.K,
-            rig.R_src_cam,
-            rig.p_src_cam,
-            alignment_params,
-            rig.gravity,
-        )
+        frames = [w for w in frames if w.t_ns >= t0 - int(align_window_s * 1e9)]
+        if max_time_offset_s is not None and p.clock_min_rotation_rad is not None:
+            offset_s = _window_clock(frames, rig, max_time_offset_s, p)
+        if offset_s is not None:
+            shift = round(offset_s * 1e9)
+            frames = [replace(w, t_ns=w.t_ns + shift) for w in frames]
+        al = align(frames, rig.imu, rig.noise, rig.K, rig.R_src_cam, rig.p_src_cam, p, rig.gravity)
     except AlignmentFailed as err:
         biases = "biases at zero"
+        if offset_s is not None:  # the first keyframe on the IMU clock, as the next ones
+            state = replace(state, t_ns=t0 + round(offset_s * 1e9))
         if err.gyro_bias is not None:  # measured from the camera's rotations before the failure
             imu = replace(imu, gyro_bias=np.asarray(err.gyro_bias, dtype=float))
             state = replace(state, gyro_bias=imu.gyro_bias)
             biases = "the gyro bias from the window's camera rotations, the accelerometer's at zero"
         return Initialization(
             "moving-fallback",
-            t0,
+            state.t_ns,
             state,
             False,
             None,
@@ -165,14 +173,15 @@ def initialize(
             {"failed": str(err)},
             f"{moving} and the visual-inertial alignment failed: {err}. Velocity starts unknown "
             f"under a loose prior, {biases}; expect a worse start (docs/vio.md)",
+            offset_s,
         )
     imu = InitialState(
         al.R_world_src, al.gyro_bias, al.accel_bias, al.up_src, False, (int(al.t_window_ns[0]), t0)
     )
-    state = KeyframeState(t0, al.R_world_src, np.zeros(3), al.v_world, al.accel_bias, al.gyro_bias)
+    state = KeyframeState(al.t_ns, al.R_world_src, np.zeros(3), al.v_world, al.accel_bias, al.gyro_bias)
     return Initialization(
         "visual-inertial",
-        t0,
+        al.t_ns,
         state,
         False,
         InitialPrior(al.rotation_cov, al.velocity_cov, al.bias_sigma[3:]),
@@ -181,8 +190,29 @@ def initialize(
         al.as_dict(),
         f"{moving}: initialized by visual-inertial alignment over {al.frames} frames, speed "
         f"{np.linalg.norm(al.v_world):.2f} ± {al.speed_sigma:.2f} m/s, gravity ± "
-        f"{np.degrees(al.tilt_sigma):.1f}° (docs/vio.md)",
+        f"{np.degrees(al.tilt_sigma):.1f}°{_clock_note(offset_s)} (docs/vio.md)",
+        offset_s,
     )
+
+
+def _window_clock(
+    frames: Sequence[FrameObservations], rig: Rig, max_offset_s: float, p: AlignmentParams
+) -> float | None:
+    """The camera clock's offset [s] from the window's fast-turning frame pairs and the gyro,
+    once they add up to ``p.clock_min_rotation_rad``, if it is ``p.clock_min_sigmas`` of its σ
+    from zero; None otherwise (too little rotation, no minimum in range, not significant)."""
+    clock = TimeOffsetEstimator(
+        rig.imu, rig.R_src_cam, max_offset_s, min_rotation_rad=p.clock_min_rotation_rad
+    )
+    for w in frames:
+        clock.add_frame(w.t_ns, w.track_ids, w.xy)
+    if not clock.history or abs(clock.offset_s) < p.clock_min_sigmas * clock.offset_sigma_s:
+        return None
+    return clock.offset_s
+
+
+def _clock_note(offset_s: float | None) -> str:
+    return "" if offset_s is None else f", camera clock {1e3 * offset_s:+.1f} ms from the window"
 
 
 @dataclass(frozen=True)

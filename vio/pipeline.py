@@ -181,6 +181,7 @@ def run_vio(
         zupt_flow_px=be.params.zupt_flow_px,
         track_from=track_from,
         alignment_params=alignment_params,
+        max_time_offset_s=be.params.max_time_offset_s if be.params.estimate_time_offset else None,
         name=source.name,
     )
     if init.method != "stationary":  # the alignment's own seconds, without its re-tracking
@@ -188,11 +189,15 @@ def run_vio(
         timing["alignment"] = time.perf_counter() - tic - retracked
     if init.message:
         warnings.warn(init.message, stacklevel=2)
-    be.initialize(t0, init.state, stationary=init.stationary, prior=init.prior)
+    be.initialize(init.t_ns, init.state, stationary=init.stationary, prior=init.prior)
     # The camera's clock against the IMU's, from the camera's and the gyro's rotations.
     clock = intrinsics = None
     if be.params.estimate_time_offset:
-        clock = TimeOffsetEstimator(source.samples, R_src_cam, max_offset_s=be.params.max_time_offset_s)
+        # A moving start may have estimated it from the alignment window already.
+        offset_s = init.time_offset_s or 0.0
+        clock = TimeOffsetEstimator(
+            source.samples, R_src_cam, max_offset_s=be.params.max_time_offset_s, offset_s=offset_s
+        )
         if be.params.estimate_intrinsics and model.distortion_model == "radtan":
             intrinsics = IntrinsicsEstimator(model, clock, R_src_cam)
     reinits: list[Reinitialization] = []

@@ -87,6 +87,7 @@ class TimeOffsetEstimator:
     max_pairs: int = 2000
     step_s: float = 0.001
     offset_s: float = 0.0
+    offset_sigma_s: float = np.inf
     history: list[tuple[int, float]] = field(default_factory=list)
     gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
     _t: list[tuple[int, int]] = field(default_factory=list)
@@ -165,6 +166,10 @@ class TimeOffsetEstimator:
         if curvature <= 0:
             return False
         self.offset_s = float(shifts[k] + 0.5 * self.step_s * (c0 - c2) / curvature)
+        # Least squares near the minimum: σ² = 2 s² / C'' with s² the residual variance per
+        # component (3 per pair, less the 3 bias components and the shift).
+        dof = max(theta.size - 4, 1)
+        self.offset_sigma_s = float(np.sqrt(2.0 * (c1 / dof) * self.step_s**2 / curvature))
         self.gyro_bias = self._fit(self.offset_s, ta, tb, theta)[1]
         self.history.append((int(tb[-1]), self.offset_s))
         return True

@@ -116,6 +116,13 @@ class AlignmentParams:
         speed 0.1 m/s² let a simulated 0.20 m/s² vertical bias turn 0.33 m/s into 2.60 ±
         0.08 m/s (with 0.3 and the relative landmark prior: 0.35 ± 0.19, refused). Only the
         gyro bias σ passes to the back end.
+    clock_min_rotation_rad: before aligning, the camera clock is estimated from the window's
+        frames (``vimu.vio.timeoffset``) once its fast-turning frame pairs add up to this much
+        rotation, and the frames are aligned on the IMU clock. On the hand-held ``realsense``
+        preset a written offset of −14 ms (true −13.9) tilted the refined gravity 18–21° from
+        the truth while the closed form was within 1°; with the window's estimate (−14.1 ms)
+        2.2°. A ground robot's window rarely turns fast enough, and is aligned as before.
+        None: never.
     """
 
     frame_interval_s: float = 0.2
@@ -133,6 +140,8 @@ class AlignmentParams:
     landmark_prior_rel: float = 10.0
     gyro_bias_sigma: float = 0.05
     accel_bias_sigma: float = 0.3
+    clock_min_rotation_rad: float | None = 0.1
+    clock_min_sigmas: float = 5.0
 
 
 @dataclass(frozen=True)
