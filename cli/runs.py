@@ -17,13 +17,15 @@ dead reckoning) → run folder. It sits above ``vimu.vio`` and ``vimu.datasets``
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from vimu.core.errors import VimuError, recorded_warnings
+from vimu.core.errors import VimuError
 from vimu.core.sequence import PoseTrajectory, Sequence
 from vimu.core.yamlfile import load_yaml_text
 from vimu.datasets import tum
@@ -159,6 +161,17 @@ def write_run(
     (out / RUN_FILE).write_text(json.dumps(run_record(config, source, result, warned), indent=2, default=str))
     dump(config, out / CONFIG_FILE)
     return out
+
+
+@contextmanager
+def recorded_warnings() -> Iterator[list[str]]:
+    """Record the warnings raised inside instead of printing them: the yielded list is filled,
+    on exit, with each message as one line (whitespace collapsed), in order, repeats kept."""
+    texts: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        yield texts
+    texts.extend(" ".join(str(w.message).split()) for w in caught)
 
 
 @dataclass

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager
 from os import PathLike
 
 
@@ -28,14 +25,3 @@ class VimuError(Exception):
             where = f"{where}: field '{self.field}'" if where else f"field '{self.field}'"
         text = f"{where}: {self.message}" if where else self.message
         return " ".join(text.split())  # one line, always
-
-
-@contextmanager
-def recorded_warnings() -> Iterator[list[str]]:
-    """Record the warnings raised inside instead of printing them: the yielded list is filled,
-    on exit, with each message as one line (whitespace collapsed), in order, repeats kept."""
-    texts: list[str] = []
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("default")
-        yield texts
-    texts.extend(" ".join(str(w.message).split()) for w in caught)

@@ -83,9 +83,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vimu.core.errors import recorded_warnings
     from vimu.eval.compare import evaluate_runs, terminal_table
-    from vimu.runs import read_run, vision_summary
+    from vimu.runs import read_run, recorded_warnings, vision_summary
     from vimu.terminal import paragraph, print_warnings
 
     # Each warning's whole text (e.g. why an RPE distance was skipped) is in metrics.json.
