@@ -75,7 +75,8 @@ class TimeOffsetEstimator:
     robot turning at a corner while driving on is mostly parallax). min_rotation_rad: total
     rotation (sum over frame pairs of |θ|, only pairs turning faster than ``min_rate_rad_s``)
     before the first estimate, and again before each re-estimate. max_pairs: frame pairs kept
-    (oldest dropped).
+    (oldest dropped). offset_sigma_s: the last estimate's σ from the cost's curvature (inf
+    before one).
     """
 
     imu: ImuSamples

@@ -116,13 +116,14 @@ class AlignmentParams:
         speed 0.1 m/s² let a simulated 0.20 m/s² vertical bias turn 0.33 m/s into 2.60 ±
         0.08 m/s (with 0.3 and the relative landmark prior: 0.35 ± 0.19, refused). Only the
         gyro bias σ passes to the back end.
-    clock_min_rotation_rad: before aligning, the camera clock is estimated from the window's
-        frames (``vimu.vio.timeoffset``) once its fast-turning frame pairs add up to this much
-        rotation, and the frames are aligned on the IMU clock. On the hand-held ``realsense``
-        preset a written offset of −14 ms (true −13.9) tilted the refined gravity 18–21° from
-        the truth while the closed form was within 1°; with the window's estimate (−14.1 ms)
-        2.2°. A ground robot's window rarely turns fast enough, and is aligned as before.
-        None: never.
+    clock_min_rotation_rad, clock_min_sigmas: before aligning, the camera clock is estimated
+        from the window's frames (``vimu.vio.timeoffset``) once its fast-turning frame pairs
+        add up to this much rotation, and used, the frames aligned on the IMU clock, if it is
+        this many of its σ from zero. On the hand-held ``realsense`` preset a camera clock
+        written 13.9 ms off tilted the refined gravity 18–21° from the truth while the closed
+        form was within 1°; with the window's estimate (−14.8 ms) 1.3°. The hallway's exact
+        clock gave −2.8 ± 1.0 ms, refused; a ground robot's window rarely turns fast enough to
+        estimate at all. None: never.
     """
 
     frame_interval_s: float = 0.2
