@@ -130,7 +130,7 @@ def initialize(
     the front end it used. max_time_offset_s: the camera clock's search range ± for a moving
     start (None: the clock is not estimated; ``AlignmentParams.clock_min_rotation_rad``).
     """
-    p = alignment_params or AlignmentParams()
+    params = alignment_params or AlignmentParams()
     imu = initial_state(rig.imu, t0, init_window_s, rig.gravity)
     # At constant velocity the IMU is as quiet as at rest: the images of the window decide.
     flow = image_flow(window[:-1])
@@ -148,12 +148,12 @@ def initialize(
         if align_window_s > init_window_s:
             frames = track_from(max(t0 - int(align_window_s * 1e9), int(rig.imu.t_ns[0])))
         frames = [w for w in frames if w.t_ns >= t0 - int(align_window_s * 1e9)]
-        if max_time_offset_s is not None and p.clock_min_rotation_rad is not None:
-            offset_s = _window_clock(frames, rig, max_time_offset_s, p)
+        if max_time_offset_s is not None and params.clock_min_rotation_rad is not None:
+            offset_s = _window_clock(frames, rig, max_time_offset_s, params)
         if offset_s is not None:
             shift = round(offset_s * 1e9)
             frames = [replace(w, t_ns=w.t_ns + shift) for w in frames]
-        al = align(frames, rig.imu, rig.noise, rig.K, rig.R_src_cam, rig.p_src_cam, p, rig.gravity)
+        al = align(frames, rig.imu, rig.noise, rig.K, rig.R_src_cam, rig.p_src_cam, params, rig.gravity)
     except AlignmentFailed as err:
         biases = "biases at zero"
         if offset_s is not None:  # the first keyframe on the IMU clock, as the next ones
@@ -196,17 +196,17 @@ def initialize(
 
 
 def _window_clock(
-    frames: Sequence[FrameObservations], rig: Rig, max_offset_s: float, p: AlignmentParams
+    frames: Sequence[FrameObservations], rig: Rig, max_offset_s: float, params: AlignmentParams
 ) -> float | None:
     """The camera clock's offset [s] from the window's fast-turning frame pairs and the gyro,
-    once they add up to ``p.clock_min_rotation_rad``, if it is ``p.clock_min_sigmas`` of its σ
-    from zero; None otherwise (too little rotation, no minimum in range, not significant)."""
+    once they add up to ``clock_min_rotation_rad``, if it is ``clock_min_sigmas`` of its σ from
+    zero; None otherwise (too little rotation, no minimum in range, not significant)."""
     clock = TimeOffsetEstimator(
-        rig.imu, rig.R_src_cam, max_offset_s, min_rotation_rad=p.clock_min_rotation_rad
+        rig.imu, rig.R_src_cam, max_offset_s, min_rotation_rad=params.clock_min_rotation_rad
     )
     for w in frames:
         clock.add_frame(w.t_ns, w.track_ids, w.xy)
-    if not clock.history or abs(clock.offset_s) < p.clock_min_sigmas * clock.offset_sigma_s:
+    if not clock.history or abs(clock.offset_s) < params.clock_min_sigmas * clock.offset_sigma_s:
         return None
     return clock.offset_s
 
