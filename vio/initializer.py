@@ -201,8 +201,13 @@ def _window_clock(
     """The camera clock's offset [s] from the window's fast-turning frame pairs and the gyro,
     once they add up to ``clock_min_rotation_rad``, if it is ``clock_min_sigmas`` of its σ from
     zero; None otherwise (too little rotation, no minimum in range, not significant)."""
+    # Only the window's samples (and the search range around it): the estimator integrates
+    # every sample it is given, and the run builds its own over the whole record.
+    reach = int((max_offset_s + 0.1) * 1e9)
+    t = rig.imu.t_ns
+    near = (t >= frames[0].t_ns - reach) & (t <= frames[-1].t_ns + reach)
     clock = TimeOffsetEstimator(
-        rig.imu, rig.R_src_cam, max_offset_s, min_rotation_rad=params.clock_min_rotation_rad
+        rig.imu.slice(near), rig.R_src_cam, max_offset_s, min_rotation_rad=params.clock_min_rotation_rad
     )
     for w in frames:
         clock.add_frame(w.t_ns, w.track_ids, w.xy)
