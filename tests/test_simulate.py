@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from rigid import strapdown_rk4
 from scipy.spatial.transform import Rotation
 
 from vimu.core.constants import GRAVITY_WORLD
@@ -40,55 +41,6 @@ def test_static_specific_force_reads_plus_g_on_up_axis():
         np.testing.assert_allclose(samples.gyro, 0.0, atol=1e-15)
 
 
-def _quat_mul(q, r):  # (w, x, y, z) Hamilton product
-    w1, x1, y1, z1 = q
-    w2, x2, y2, z2 = r
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
-
-
-def _quat_matrix(q):
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _strapdown_rk4(gyro, accel, t_s, R0, v0, p0):
-    """Classic RK4 over pairs of samples (k, k+1 = midpoint, k+2): returns p (m, 3) at even samples."""
-    q = Rotation.from_matrix(R0).as_quat()[[3, 0, 1, 2]]
-    v, p = v0.copy(), p0.copy()
-    out = [p.copy()]
-
-    def deriv(q, v, w, f):
-        return 0.5 * _quat_mul(q, np.concatenate([[0.0], w])), _quat_matrix(q) @ f + GRAVITY_WORLD, v
-
-    for k in range(0, len(t_s) - 2, 2):
-        h = t_s[k + 2] - t_s[k]
-        w0, wm, w1 = gyro[k], gyro[k + 1], gyro[k + 2]
-        f0, fm, f1 = accel[k], accel[k + 1], accel[k + 2]
-        k1 = deriv(q, v, w0, f0)
-        k2 = deriv(q + h / 2 * k1[0], v + h / 2 * k1[1], wm, fm)
-        k3 = deriv(q + h / 2 * k2[0], v + h / 2 * k2[1], wm, fm)
-        k4 = deriv(q + h * k3[0], v + h * k3[1], w1, f1)
-        p = p + h / 6 * (v + 2 * (v + h / 2 * k1[1]) + 2 * (v + h / 2 * k2[1]) + (v + h * k3[1]))
-        q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        v = v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        q /= np.linalg.norm(q)
-        out.append(p.copy())
-    return np.array(out)
-
-
 @pytest.mark.parametrize("kind", ["ground", "handheld"])
 def test_integrating_noise_free_imu_reproduces_truth_within_1mm_over_60s(kind):
     loop = hallway_loop()
@@ -103,7 +55,7 @@ def test_integrating_noise_free_imu_reproduces_truth_within_1mm_over_60s(kind):
     truth = res.truth
     np.testing.assert_array_equal(truth.t_ns, s.t_ns)
     t_s = (s.t_ns - s.t_ns[0]) * 1e-9
-    p = _strapdown_rk4(s.gyro, s.accel, t_s, truth.R_world_body[0], truth.v_world[0], truth.p_world_body[0])
+    p = strapdown_rk4(s.gyro, s.accel, t_s, truth.R_world_body[0], truth.v_world[0], truth.p_world_body[0])
     err = np.linalg.norm(p - truth.p_world_body[::2], axis=1)
     travelled = np.sum(np.linalg.norm(np.diff(truth.p_world_body, axis=0), axis=1))
     assert travelled > 25.0  # a real drive, not a robot standing still

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from rigid import strapdown_rk4
 from scipy.spatial.transform import Rotation
 
 from vimu.core.errors import VimuError
@@ -174,41 +175,6 @@ def test_semi_synthetic_renders_along_the_real_drive(magpie_dir):
         assert syn.frames.features[i] >= 150
 
 
-def _strapdown(gyro: np.ndarray, accel: np.ndarray, dt: float, q0, v0, p0) -> np.ndarray:
-    """RK4 strapdown over sample pairs (k, k+1, k+2 = start, middle, end of a 2·dt step);
-    returns positions (m, 3) at samples 0, 2, 4, ... (quaternions x, y, z, w)."""
-    g = np.array([0.0, 0.0, -9.81])
-
-    def qmul(a, b):
-        ax, ay, az, aw = a
-        bx, by, bz, bw = b
-        return np.array(
-            [aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-             aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz]
-        )  # fmt: skip
-
-    def deriv(q, v, w, f):
-        R = Rotation.from_quat(q / np.linalg.norm(q))
-        return 0.5 * qmul(q, np.append(w, 0.0)), R.apply(f) + g, v
-
-    q, v, p = np.asarray(q0, float), np.asarray(v0, float), np.asarray(p0, float)
-    out = [p.copy()]
-    h = 2 * dt
-    for k in range(0, len(gyro) - 2, 2):
-        w0, wm, w1 = gyro[k], gyro[k + 1], gyro[k + 2]
-        f0, fm, f1 = accel[k], accel[k + 1], accel[k + 2]
-        k1 = deriv(q, v, w0, f0)
-        k2 = deriv(q + h / 2 * k1[0], v + h / 2 * k1[1], wm, fm)
-        k3 = deriv(q + h / 2 * k2[0], v + h / 2 * k2[1], wm, fm)
-        k4 = deriv(q + h * k3[0], v + h * k3[1], w1, f1)
-        q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        q /= np.linalg.norm(q)
-        p = p + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-        v = v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        out.append(p.copy())
-    return np.array(out)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("preset", ["hallway", "handheld"])
 def test_integrating_exact_imu0_reproduces_the_written_truth_within_1mm_over_60s(preset):
@@ -217,7 +183,9 @@ def test_integrating_exact_imu0_reproduces_the_written_truth_within_1mm_over_60s
     imu0, gt = syn.sequence.imus["imu0"], syn.sequence.ground_truth
     np.testing.assert_array_equal(imu0.t_ns, gt.t_ns)
     v0 = syn.motion.state(gt.t_ns[:1]).v_world[0]
-    p = _strapdown(imu0.gyro, imu0.accel, 0.005, gt.q_world_body_xyzw[0], v0, gt.p_world_body[0])
+    t_s = (imu0.t_ns - imu0.t_ns[0]) * 1e-9
+    R0 = Rotation.from_quat(gt.q_world_body_xyzw[0]).as_matrix()
+    p = strapdown_rk4(imu0.gyro, imu0.accel, t_s, R0, v0, gt.p_world_body[0])
     err = np.linalg.norm(p - gt.p_world_body[::2][: len(p)], axis=1)
     assert np.linalg.norm(np.diff(gt.p_world_body, axis=0), axis=1).sum() > 40.0
     assert err.max() < 1e-3, err.max()  # measured: 1.5e-8 m hallway, 1.2e-6 m handheld
