@@ -17,24 +17,30 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "OPENCV_FOR_THREADS_NUM"
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
-#: The files that take longest (seconds on two cores, `--durations`), longest first. With
-#: `--dist loadfile --no-loadscope-reorder` each worker takes the next file in collection order,
-#: so the long files start first and the short ones fill in around them, instead of a long file
-#: starting last and running alone. A file not listed keeps its place after these.
+#: The files that take longest, longest first: those over 10 s in a `--durations=0` run of the
+#: README's command (seconds summed per file, two workers). With `--dist loadfile
+#: --no-loadscope-reorder` each worker takes the next file in collection order, so the long
+#: files start first and the short ones fill in around them, instead of a long file starting
+#: last and running alone. A file not listed keeps its place after these
+#: (`tests/test_suite_order.py` checks that every name is a file).
 LONGEST_FIRST = (
-    "test_sweep.py",
-    "test_vio_hallway.py",
-    "test_vio_vialign.py",
-    "test_vio_health.py",
-    "test_eval.py",
-    "test_allan_cli.py",
-    "test_scaling.py",
-    "test_demo.py",
-    "test_cli.py",
-    "test_synth_realsense.py",
-    "test_fdir.py",
-    "test_noise_fit.py",
-    "test_synth.py",
+    "test_vio_hallway.py",  # 100 s
+    "test_vio_vialign.py",  # 70 s
+    "test_sweep.py",  # 36 s
+    "test_eval.py",  # 29 s
+    "test_vio_health.py",  # 29 s
+    "test_allan_cli.py",  # 21 s
+    "test_demo.py",  # 19 s
+    "test_backend.py",  # 17 s
+    "test_scaling.py",  # 16 s
+    "test_noise_fit.py",  # 15 s
+    "test_fdir.py",  # 14 s
+    "test_synth.py",  # 14 s
+    "test_synth_realsense.py",  # 12 s
+    "test_eval_real.py",  # 12 s
+    "test_chain.py",  # 12 s
+    "test_simulate.py",  # 12 s
+    "test_vio_run_cli.py",  # 11 s
 )
 
 
