@@ -99,7 +99,7 @@ def main() -> None:
     print(f"sets: {args.set}")
     print(
         "| variant | source | keyframes | with visual factors | landmarks | rejected | reinit | resets "
-        "| path [m] | ATE [m] | ATE [% path] | rot [deg] | time offset [ms] | fx fy cx cy k1 (fits) "
+        "| path [m] | ATE [m] | ATE [% path] | rot [deg] | time offset [ms] | fx fy cx cy "
         "| wall [s] |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -123,11 +123,7 @@ def main() -> None:
                 first = ""
             offset = f"{1e3 * s['time_offset']['estimated_s']:.1f}{first}"
         intr = "–"
-        if s.get("intrinsics"):
-            f = s["intrinsics"][-1]
-            fits = len(s["intrinsics"])
-            intr = f"{f['fx']:.1f} {f['fy']:.1f} {f['cx']:.1f} {f['cy']:.1f} {f['k1']:.4f} ({fits})"
-        elif s.get("camera_calibration"):  # backend.calibrate_camera: the graph's K(0)
+        if s.get("camera_calibration"):  # backend.calibrate_camera: the graph's K(0)
             f = s["camera_calibration"]
             intr = f"{f['fx']:.1f} {f['fy']:.1f} {f['cx']:.1f} {f['cy']:.1f}" + "".join(
                 f" {k}={f[k]:.4f}" for k in ("k1", "k2") if k in f

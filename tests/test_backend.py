@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vimu.core.errors import VimuError
 from vimu.core.types import ImuSamples, NoiseDensities
 from vimu.vio.backend import BackendParams, KeyframeState, VioBackend
 from vimu.vio.preintegration import imu_intervals, imu_params, preintegrate
@@ -289,10 +288,3 @@ def test_calibration_waits_for_the_camera_clock():
         be.add_keyframe(int(t), ids, uv)
     assert "camera_calibration" in be.stats
     assert be.stats["smoother_resets"] == 0
-
-
-def test_side_intrinsics_estimate_excludes_graph_calibration():
-    with pytest.raises(VimuError) as err:
-        BackendParams(estimate_intrinsics=True, calibrate_camera=True)
-    assert err.value.field == "estimate_intrinsics"
-    assert BackendParams(estimate_intrinsics=True, calibrate_camera=False).estimate_intrinsics

@@ -97,39 +97,3 @@ def test_reinit_waits_for_the_new_visual_part():
     assert policy.reason(1.5, True, _state()) == "no visual factors for 1.5 s"
     assert policy.reason(1.5, False, _state()) is None  # a still start has nothing to lose
     assert "implausible speed" in policy.reason(0.0, True, _state(speed=9.0))
-
-
-@pytest.mark.slow
-def test_intrinsics_refined_from_pans():
-    """A camera whose written fx, fy are 0.9 % and −0.6 % off, cx, cy by −2.7 and −1.1 px and
-    whose written k1 is half the true one: fitted from the pans within a tenth of that."""
-    from vimu.core.sequence import CameraModel
-    from vimu.vio.camera import Undistorter
-    from vimu.vio.intrinsics import IntrinsicsEstimator
-
-    rng = np.random.default_rng(2)
-    true = CameraModel(641.2, 640.6, 638.7, 361.4, 1280, 720, "radtan", (-0.03, 0.008, 3e-4, -2e-4))
-    written = CameraModel(647.06, 636.52, 636.03, 360.32, 1280, 720, "radtan", (-0.015, 0.008, 3e-4, -2e-4))
-    t_imu = np.arange(0.0, 12.0, 0.005)
-    gyro = _rate(t_imu) + rng.normal(0.0, 1.7e-4 * np.sqrt(200), (len(t_imu), 3))
-    imu = ImuSamples((t_imu * 1e9).astype(np.int64), gyro, np.zeros_like(gyro), "src", "imu0")
-    clock = TimeOffsetEstimator(imu, np.eye(3))
-    est = IntrinsicsEstimator(written, clock, np.eye(3))
-    und_true, und_written = Undistorter(true), Undistorter(written)
-    points = rng.normal(0.0, 1.0, (2000, 3)) * [4, 3, 1] + [0, 0, 4]
-    for t_cam in np.arange(0.5, 11.0, 0.05):
-        pc = points @ _attitude(np.array([t_cam]))[0].as_matrix()
-        xy = pc[:, :2] / pc[:, 2:]
-        uv = und_true.distort(xy)
-        seen = np.flatnonzero(
-            (pc[:, 2] > 0.5) & (uv[:, 0] > 0) & (uv[:, 0] < 1280) & (uv[:, 1] > 0) & (uv[:, 1] < 720)
-        )
-        uv = uv[seen] + rng.normal(0.0, 0.2, (len(seen), 2))
-        clock.add_frame(int(t_cam * 1e9), seen, und_written.normalized(uv))
-        est.add_frame(int(t_cam * 1e9), seen, uv)
-    assert est.model is not None, "no fit"
-    assert est.model.fx == pytest.approx(true.fx, rel=1e-3) and est.model.fy == pytest.approx(
-        true.fy, rel=1e-3
-    )
-    assert est.model.cx == pytest.approx(true.cx, abs=0.5) and est.model.cy == pytest.approx(true.cy, abs=0.5)
-    assert est.model.distortion[0] == pytest.approx(true.distortion[0], abs=0.002)

@@ -103,11 +103,6 @@ class BackendParams:
         smoother time, hence not the default.
     estimate_time_offset: estimate the camera's clock offset online and put the keyframes on
         the IMU clock (``vimu.vio.timeoffset``); max_time_offset_s: its search range ±, s.
-    estimate_intrinsics: refine fx, fy, cx, cy, k1 of a radtan camera online from fast turns
-        and the gyro (``vimu.vio.intrinsics``; needs ``estimate_time_offset``, and
-        ``calibrate_camera: false``: re-undistorting the pixels mid-run changes what the graph's
-        K(0) calibrates). Off by default: on the ``realsense`` preset it pulled fy 2.6 % away
-        from the truth, and on top of ``calibrate_camera`` it made every seed worse (docs/vio.md).
     calibrate_camera: the undistorted pinhole's fx, fy, cx, cy as a variable K(0) of the graph
         (``Cal3_S2``, skew held at 0) that every projection factor sees, with a prior at the
         written values of σ ``calib_focal_rel``·f and ``calib_center_px``; re-stamped at every
@@ -155,7 +150,6 @@ class BackendParams:
     factorization: str = "cholesky"
     estimate_time_offset: bool = True
     max_time_offset_s: float = 0.05
-    estimate_intrinsics: bool = False
     calibrate_camera: bool = False
     calib_focal_rel: float = 0.01
     calib_center_px: float = 3.0
@@ -176,13 +170,6 @@ class BackendParams:
         for name in ("lag_s", "noise_inflation", "pixel_sigma", "huber_k", "max_reproj_px"):
             if not getattr(self, name) > 0:
                 raise VimuError("must be positive", source="backend", field=name)
-        if self.estimate_intrinsics and self.calibrate_camera:
-            raise VimuError(
-                "estimate_intrinsics re-undistorts the pixels under the graph's calibration: "
-                "set calibrate_camera: false to use it",
-                source="backend",
-                field="estimate_intrinsics",
-            )
         if self.min_track_obs < 2:
             raise VimuError("must be at least 2", source="backend", field="min_track_obs")
 

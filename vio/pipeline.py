@@ -33,7 +33,6 @@ from vimu.vio.frontend import FrameObservations, FrontEnd, FrontEndParams
 from vimu.vio.health import HealthThresholds, VisionHealth, VisionHealthWarning
 from vimu.vio.imu_source import ImuSource
 from vimu.vio.initializer import Reinitialization, ReinitPolicy, Rig, initialize, reinitialize
-from vimu.vio.intrinsics import IntrinsicsEstimator
 from vimu.vio.prefetch import prefetch
 from vimu.vio.timeoffset import TimeOffsetEstimator
 from vimu.vio.vialign import AlignmentParams
@@ -191,15 +190,13 @@ def run_vio(
         warnings.warn(init.message, stacklevel=2)
     be.initialize(init.t_ns, init.state, stationary=init.stationary, prior=init.prior)
     # The camera's clock against the IMU's, from the camera's and the gyro's rotations.
-    clock = intrinsics = None
+    clock = None
     if be.params.estimate_time_offset:
         # A moving start may have estimated it from the alignment window already.
         offset_s = init.time_offset_s or 0.0
         clock = TimeOffsetEstimator(
             source.samples, R_src_cam, max_offset_s=be.params.max_time_offset_s, offset_s=offset_s
         )
-        if be.params.estimate_intrinsics and model.distortion_model == "radtan":
-            intrinsics = IntrinsicsEstimator(model, clock, R_src_cam)
     reinits: list[Reinitialization] = []
     resets, rebuilt_at, landmarks_at = 0, t0, 0
     last_kf = t0
@@ -216,15 +213,10 @@ def run_vio(
             clock.add_frame(t, obs.track_ids, obs.xy)
             if clock.history:  # the clock is known: the graph may calibrate the camera now
                 be.free_calibration()
-        if intrinsics is not None:
-            intrinsics.add_frame(t, obs.track_ids, obs.uv_raw)
         if obs.is_keyframe or (t - last_kf) >= max_keyframe_interval_s * 1e9:
             # The keyframe on the IMU clock (never before the previous one: the estimate moves).
             t_imu = t if clock is None else max(t + clock.offset_ns, be.t_ns[-1] + 1_000_000)
-            uv = obs.uv
-            if intrinsics is not None and intrinsics.model is not None:  # the refined camera
-                uv = fe.undistorter.to_pixels(intrinsics.undistorter.normalized(obs.uv_raw))
-            state = be.add_keyframe(t_imu, obs.track_ids, uv)
+            state = be.add_keyframe(t_imu, obs.track_ids, obs.uv)
             last_kf = t
             if be.stats["smoother_resets"] > resets:
                 # The reset dropped the landmarks and anchored a new smoother: a rebuild already.
@@ -268,8 +260,6 @@ def run_vio(
             "estimated_s": clock.offset_s,
             "history": [{"t_ns": t, "offset_s": o} for t, o in clock.history],
         }
-    if intrinsics is not None:
-        stats["intrinsics"] = [{"t_ns": t, **fit} for t, fit in intrinsics.history]
     stats["noise_inflation"] = be.params.noise_inflation
     stats["noise_source"] = source.noise.__dict__
     stats["noise_used"] = be.noise_used.__dict__
