@@ -237,34 +237,9 @@ def run_vio(
                     rebuilt_at, landmarks_at = t, be.stats["landmarks"]
         timing["backend"] += time.perf_counter() - tac
     total = time.perf_counter() - wall
-    traj_src = _trajectory(be.states, source.frame)
     duration = (int(cam.t_ns[frames[-1]]) - t0) * 1e-9
-    processing = timing["frontend"] + timing["backend"]
-    timing.update({f"backend.{k}": v for k, v in be.timing.items()})
-    timing.update(
-        {
-            "total_s": total,
-            "sequence_s": duration,
-            "frames": int(frames.size),
-            "keyframes": be.stats["keyframes"],
-            "realtime_factor_vio": duration / processing if processing > 0 else None,
-            "realtime_factor_total": duration / total if total > 0 else None,
-            "note": "realtime_factor_vio = sequence_s / (frontend + backend); _total adds waiting for "
-            "images (image_load; decoded ahead on a second thread, image_decode s of it)",
-        }
-    )
-    stats = dict(be.stats)
-    stats["reinitializations"] = [r.as_dict() for r in reinits]
-    if clock is not None:
-        stats["time_offset"] = {
-            "estimated_s": clock.offset_s,
-            "history": [{"t_ns": t, "offset_s": o} for t, o in clock.history],
-        }
-    stats["noise_inflation"] = be.params.noise_inflation
-    stats["noise_source"] = source.noise.__dict__
-    stats["noise_used"] = be.noise_used.__dict__
-    stats["final_gyro_bias"] = be.states[-1].gyro_bias.tolist()
-    stats["final_accel_bias"] = be.states[-1].accel_bias.tolist()
+    _finish_timing(timing, be, total, duration, int(frames.size))
+    stats = _stats(be, source, reinits, clock)
     records = be.keyframe_records()
     vision = VisionHealth.from_keyframes(
         **records,
@@ -278,8 +253,50 @@ def run_vio(
             VisionHealthWarning,
             stacklevel=2,
         )
+    traj_src = _trajectory(be.states, source.frame)
     body = _to_body(traj_src, source)
     return RunResult(body, traj_src, timing, stats, init.as_dict(), "vio", vision, records)
+
+
+def _finish_timing(timing: dict, be: VioBackend, total_s: float, sequence_s: float, frames: int) -> None:
+    """Add the back end's own seconds, the totals and the real-time factors to ``timing``."""
+    processing = timing["frontend"] + timing["backend"]
+    timing.update({f"backend.{k}": v for k, v in be.timing.items()})
+    timing.update(
+        {
+            "total_s": total_s,
+            "sequence_s": sequence_s,
+            "frames": frames,
+            "keyframes": be.stats["keyframes"],
+            "realtime_factor_vio": sequence_s / processing if processing > 0 else None,
+            "realtime_factor_total": sequence_s / total_s if total_s > 0 else None,
+            "note": "realtime_factor_vio = sequence_s / (frontend + backend); _total adds waiting for "
+            "images (image_load; decoded ahead on a second thread, image_decode s of it)",
+        }
+    )
+
+
+def _stats(
+    be: VioBackend,
+    source: ImuSource,
+    reinits: list[Reinitialization],
+    clock: TimeOffsetEstimator | None,
+) -> dict:
+    """The run's counters (``run.json``'s ``stats``): the back end's, the re-initializations,
+    the camera clock estimate, the noise used and the final biases."""
+    stats = dict(be.stats)
+    stats["reinitializations"] = [r.as_dict() for r in reinits]
+    if clock is not None:
+        stats["time_offset"] = {
+            "estimated_s": clock.offset_s,
+            "history": [{"t_ns": t, "offset_s": o} for t, o in clock.history],
+        }
+    stats["noise_inflation"] = be.params.noise_inflation
+    stats["noise_source"] = source.noise.__dict__
+    stats["noise_used"] = be.noise_used.__dict__
+    stats["final_gyro_bias"] = be.states[-1].gyro_bias.tolist()
+    stats["final_accel_bias"] = be.states[-1].accel_bias.tolist()
+    return stats
 
 
 def run_dead_reckoning(
