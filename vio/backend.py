@@ -112,9 +112,9 @@ class BackendParams:
         point, and K took it up (realsense seed 3, 60 s: cx −10 px, cy +12 px in 12 s, then
         the run diverged). Off by default: where the written calibration is right it takes
         up the IMU's errors instead — on the semi-synthetic talbot_ugv_1 second segment (exact
-        intrinsics, real IMUs) ATE went from 1.36 to 4.92 % (imu1) and from 31.8 to 94.7 %
-        (virtual); on the ``realsense`` preset (intrinsics 0.5–1 % off) it helped imu0 and
-        was mixed for the virtual IMU (docs/vio.md).
+        intrinsics, real IMUs) ATE went from 2.36 to 4.72 % (imu1) and from 2.71 to 3.95 %
+        (virtual); on the ``realsense`` preset (intrinsics 0.5–1 % off) it lowered the 60 s
+        means from 0.55 to 0.44 % (imu0) and 0.43 to 0.32 % (virtual) (docs/vio.md).
     """
 
     lag_s: float = 3.0
