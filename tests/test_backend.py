@@ -7,6 +7,7 @@ exact projections plus known pixel noise.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import gtsam
@@ -288,3 +289,20 @@ def test_calibration_waits_for_the_camera_clock():
         be.add_keyframe(int(t), ids, uv)
     assert "camera_calibration" in be.stats
     assert be.stats["smoother_resets"] == 0
+
+
+def test_what_gtsam_prints_under_the_calibration_variable_is_counted_not_shown(capfd):
+    """GeneralSFMFactor2 reports a landmark behind a camera on C++'s stdout (fd 1): collected
+    during the update, counted in the stats, and only other output passed on."""
+    from vimu.vio.backend import _native_stdout
+
+    lines: list[str] = []
+    with _native_stdout(lines):
+        os.write(1, b"CheiralityException: Landmark l3 moved behind camera c7\nsomething else\n")
+    assert lines == ["CheiralityException: Landmark l3 moved behind camera c7", "something else"]
+    assert capfd.readouterr().out == ""
+    be = start_backend(make_scene(duration=3.0, seed=1), BackendParams(calibrate_camera=True))
+    assert "landmarks_behind_camera" not in be.stats
+    be._count_behind(lines + lines[:1])
+    assert be.stats["landmarks_behind_camera"] == 2
+    assert capfd.readouterr().out == "something else\n"

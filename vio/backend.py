@@ -38,7 +38,12 @@ carries on rather than aborting the run.
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 
 import gtsam
@@ -172,6 +177,25 @@ class BackendParams:
                 raise VimuError("must be positive", source="backend", field=name)
         if self.min_track_obs < 2:
             raise VimuError("must be at least 2", source="backend", field="min_track_obs")
+
+
+@contextmanager
+def _native_stdout(lines: list[str]) -> Iterator[None]:
+    """Collect what native code writes to file descriptor 1 into ``lines``. GTSAM's
+    ``GeneralSFMFactor2`` (the projection factor with a calibration variable) reports a
+    landmark that an iteration moved behind a camera on C++'s stdout and carries on; those
+    lines would land in the user's terminal, through the progress bar."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            sink.seek(0)
+            lines.extend(sink.read().decode(errors="replace").splitlines())
 
 
 def pose3(R: np.ndarray, p: np.ndarray) -> gtsam.Pose3:
@@ -737,16 +761,30 @@ class VioBackend:
         timestamps = FixedLagSmootherKeyTimestampMap()
         for key, s in stamps.items():
             timestamps.insert((key, s))
+        printed: list[str] = []
         try:
-            self.smoother.update(graph, values, timestamps)
-            self.estimate = self.smoother.calculateEstimate()
+            with _native_stdout(printed) if self._calib_on else nullcontext():
+                self.smoother.update(graph, values, timestamps)
+                self.estimate = self.smoother.calculateEstimate()
         except RuntimeError as err:
             self.last_error = str(err)
             self._reset()
             return
+        finally:
+            self._count_behind(printed)
         if self._qr_start is not None:
             self._qr_start.append((graph, stamps))
         self._refresh_states()
+
+    def _count_behind(self, printed: list[str]) -> None:
+        """Count GTSAM's "landmark moved behind camera" lines (``landmarks_behind_camera``);
+        anything else it printed goes on to stdout as it was."""
+        behind = [line for line in printed if "CheiralityException" in line]
+        if behind:
+            self.stats["landmarks_behind_camera"] = self.stats.get("landmarks_behind_camera", 0) + len(behind)
+        rest = [line for line in printed if "CheiralityException" not in line]
+        if rest:
+            print("\n".join(rest), flush=True)
 
     def _to_cholesky(self) -> None:
         """End the moving fallback's QR start: every factor so far, at the current estimate, on a
