@@ -293,16 +293,19 @@ def test_calibration_waits_for_the_camera_clock():
 
 def test_what_gtsam_prints_under_the_calibration_variable_is_counted_not_shown(capfd):
     """GeneralSFMFactor2 reports a landmark behind a camera on C++'s stdout (fd 1): collected
-    during the update, counted in the stats, and only other output passed on."""
-    from vimu.vio.backend import _native_stdout
-
-    lines: list[str] = []
-    with _native_stdout(lines):
-        os.write(1, b"CheiralityException: Landmark l3 moved behind camera c7\nsomething else\n")
-    assert lines == ["CheiralityException: Landmark l3 moved behind camera c7", "something else"]
-    assert capfd.readouterr().out == ""
-    be = start_backend(make_scene(duration=3.0, seed=1), BackendParams(calibrate_camera=True))
+    around the update, counted in the stats, and only other output passed on."""
+    report = b"CheiralityException: Landmark l3 moved behind camera c7\n"
+    scene = make_scene(duration=3.0, seed=1)
+    be = start_backend(scene, BackendParams(calibrate_camera=True, estimate_time_offset=False))
     assert "landmarks_behind_camera" not in be.stats
-    be._count_behind(lines + lines[:1])
+    for _ in range(2):
+        with be._gtsam_output():
+            os.write(1, report + b"something else\n")
     assert be.stats["landmarks_behind_camera"] == 2
-    assert capfd.readouterr().out == "something else\n"
+    assert capfd.readouterr().out == "something else\nsomething else\n"
+    # Without the calibration variable nothing is intercepted.
+    plain = start_backend(scene, BackendParams(calibrate_camera=False))
+    with plain._gtsam_output():
+        os.write(1, report)
+    assert capfd.readouterr().out == report.decode()
+    assert "landmarks_behind_camera" not in plain.stats

@@ -43,7 +43,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import gtsam
@@ -761,20 +761,31 @@ class VioBackend:
         timestamps = FixedLagSmootherKeyTimestampMap()
         for key, s in stamps.items():
             timestamps.insert((key, s))
-        printed: list[str] = []
         try:
-            with _native_stdout(printed) if self._calib_on else nullcontext():
+            with self._gtsam_output():
                 self.smoother.update(graph, values, timestamps)
                 self.estimate = self.smoother.calculateEstimate()
         except RuntimeError as err:
             self.last_error = str(err)
             self._reset()
             return
-        finally:
-            self._count_behind(printed)
         if self._qr_start is not None:
             self._qr_start.append((graph, stamps))
         self._refresh_states()
+
+    @contextmanager
+    def _gtsam_output(self) -> Iterator[None]:
+        """Around a smoother update: with the calibration variable, what GTSAM prints is
+        collected and passed to ``_count_behind`` (without it, GTSAM prints nothing here)."""
+        if not self._calib_on:
+            yield
+            return
+        printed: list[str] = []
+        try:
+            with _native_stdout(printed):
+                yield
+        finally:
+            self._count_behind(printed)
 
     def _count_behind(self, printed: list[str]) -> None:
         """Count GTSAM's "landmark moved behind camera" lines (``landmarks_behind_camera``);
@@ -802,8 +813,9 @@ class VioBackend:
         self._robust = False
         smoother = self._new_smoother()
         try:
-            smoother.update(graph, gtsam.Values(self.estimate), timestamps)
-            estimate = smoother.calculateEstimate()
+            with self._gtsam_output():
+                smoother.update(graph, gtsam.Values(self.estimate), timestamps)
+                estimate = smoother.calculateEstimate()
         except RuntimeError:
             self._robust = True
             return
