@@ -4,7 +4,9 @@ For every folder (e.g. `vimu synth --preset realsense --duration 60 --seed K` ou
 and source (imu0 alone, the virtual IMU of imu1..imu5): ``--duration`` s of VIO from that start
 (``run.start_s``), how it started (still, aligned, the moving fallback), the angle the
 alignment's refinement moved gravity from its closed form, the camera clock it estimated from
-the window (–: none), ATE after SE(3) alignment over the run, and its vision health. One table row per run.
+the window (–: none), the speed it found against the truth's at the first keyframe, the tilt of
+the run's first pose against the truth's, ATE after SE(3) alignment over the run, and its
+vision health. One table row per run.
 
     OPENBLAS_NUM_THREADS=1 python bench/vio_moving_start.py RS0 RS1 ... --starts 10,30 --duration 10
 """
@@ -17,12 +19,28 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
+from scipy.spatial.transform import Rotation
+
 from vimu.runs import execute
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from semi_common import load, se3_sim3  # noqa: E402
 
 SOURCES = {"imu0": {"single": "imu0"}, "virtual": {"virtual": ["imu1", "imu2", "imu3", "imu4", "imu5"]}}
+
+
+def _truth_at_start(seq, trajectory) -> tuple[float, float]:
+    """The truth's body speed [m/s] at the run's first pose, and the angle [deg] between the
+    up direction in the body of that pose and of the truth's (both worlds are gravity-aligned)."""
+    gt = seq.ground_truth
+    t0 = trajectory.t_ns[0]
+    i = int(np.clip(np.searchsorted(gt.t_ns, t0), 1, len(gt.t_ns) - 1))
+    dt = (gt.t_ns[i] - gt.t_ns[i - 1]) * 1e-9
+    speed = float(np.linalg.norm(gt.p_world_body[i] - gt.p_world_body[i - 1]) / dt)
+    up_true = Rotation.from_quat(gt.q_world_body_xyzw[i]).inv().apply([0.0, 0.0, 1.0])
+    up_est = Rotation.from_quat(trajectory.q_world_body_xyzw[0]).inv().apply([0.0, 0.0, 1.0])
+    return speed, float(np.degrees(np.arccos(np.clip(up_true @ up_est, -1.0, 1.0))))
 
 
 def main() -> None:
@@ -34,9 +52,9 @@ def main() -> None:
     args = ap.parse_args()
     print(
         "| data | start [s] | source | init | camera clock [ms] | gravity moved [deg] | aligned speed [m/s] "
-        "| ATE [% path] | visual | reinit | resets | wall [s] |"
+        "| true speed [m/s] | tilt at start [deg] | ATE [% path] | visual | reinit | resets | wall [s] |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for folder in args.folders:
         for start in (float(s) for s in args.starts.split(",")):
             for name in args.sources.split(","):
@@ -52,6 +70,7 @@ def main() -> None:
                 moved = aligned.get("closed_form", {}).get("gravity_to_refined_deg")
                 speed = aligned.get("speed_m_s")
                 clock = result.init["time_offset_s"]
+                true_speed, tilt = _truth_at_start(seq, result.trajectory)
                 cells = [
                     Path(folder).name,
                     f"{start:g}",
@@ -60,6 +79,8 @@ def main() -> None:
                     "–" if clock is None else f"{1e3 * clock:+.1f}",
                     "–" if moved is None else f"{moved:.1f}",
                     "–" if speed is None else f"{speed:.3f} ± {aligned['speed_sigma_m_s']:.3f}",
+                    f"{true_speed:.3f}",
+                    f"{tilt:.1f}",
                     f"{m.ate_rmse_pct_of_path:.2f}",
                     f"{100 * v.visual_fraction:.0f}%",
                     str(v.reinitializations),
