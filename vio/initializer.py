@@ -140,7 +140,7 @@ def initialize(
     if imu.stationary:
         return Initialization("stationary", t0, state, True, None, imu, flow)
     moving = f"{name}: the vehicle moves during initialization (image flow {_px(flow)})"
-    offset_s = None
+    offset_s, shift_ns = None, 0  # the camera clock from the window, and as a stamp shift
     try:
         if align_window_s is None:
             raise AlignmentFailed("it is off (align_window_s=None)")
@@ -151,13 +151,12 @@ def initialize(
         if max_time_offset_s is not None and params.clock_min_rotation_rad is not None:
             offset_s = _window_clock(frames, rig, max_time_offset_s, params)
         if offset_s is not None:
-            shift = round(offset_s * 1e9)
-            frames = [replace(w, t_ns=w.t_ns + shift) for w in frames]
+            shift_ns = round(offset_s * 1e9)
+            frames = [replace(w, t_ns=w.t_ns + shift_ns) for w in frames]
         al = align(frames, rig.imu, rig.noise, rig.K, rig.R_src_cam, rig.p_src_cam, params, rig.gravity)
     except AlignmentFailed as err:
         biases = "biases at zero"
-        if offset_s is not None:  # the first keyframe on the IMU clock, as the next ones
-            state = replace(state, t_ns=t0 + round(offset_s * 1e9))
+        state = replace(state, t_ns=t0 + shift_ns)  # on the IMU clock when it was estimated
         if err.gyro_bias is not None:  # measured from the camera's rotations before the failure
             imu = replace(imu, gyro_bias=np.asarray(err.gyro_bias, dtype=float))
             state = replace(state, gyro_bias=imu.gyro_bias)
