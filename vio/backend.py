@@ -790,10 +790,10 @@ class VioBackend:
     def _count_behind(self, printed: list[str]) -> None:
         """Count GTSAM's "landmark moved behind camera" lines (``landmarks_behind_camera``);
         anything else it printed goes on to stdout as it was."""
-        behind = [line for line in printed if "CheiralityException" in line]
-        if behind:
-            self.stats["landmarks_behind_camera"] = self.stats.get("landmarks_behind_camera", 0) + len(behind)
         rest = [line for line in printed if "CheiralityException" not in line]
+        if len(rest) < len(printed):
+            behind = len(printed) - len(rest)
+            self.stats["landmarks_behind_camera"] = self.stats.get("landmarks_behind_camera", 0) + behind
         if rest:
             print("\n".join(rest), flush=True)
 
