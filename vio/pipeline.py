@@ -33,7 +33,7 @@ from vimu.vio.frontend import FrameObservations, FrontEnd, FrontEndParams
 from vimu.vio.health import HealthThresholds, VisionHealth, VisionHealthWarning
 from vimu.vio.imu_source import ImuSource
 from vimu.vio.initializer import Reinitialization, ReinitPolicy, Rig, initialize, reinitialize
-from vimu.vio.prefetch import prefetch
+from vimu.vio.prefetch import default_depth, prefetch
 from vimu.vio.timeoffset import TimeOffsetEstimator
 from vimu.vio.vialign import AlignmentParams
 
@@ -74,8 +74,10 @@ def _trajectory(states: list[KeyframeState], frame: str) -> PoseTrajectory:
 
 def _frames(cam, frames: np.ndarray, timing: dict):
     """(index, image) for ``frames`` of ``cam``, decoded a few frames ahead on a second thread
-    (``vimu.vio.prefetch``); ``timing``: the main thread's wait and the decoder's own seconds."""
-    stream = prefetch(cam.image, frames, source=cam.name)
+    unless ``VIMU_DECODE_AHEAD`` is 0 (``vimu.vio.prefetch``); ``timing``: the main thread's
+    wait, the decoder's own seconds and the look-ahead used."""
+    timing["decode_ahead"] = depth = default_depth()
+    stream = prefetch(cam.image, frames, depth=depth, source=cam.name)
     try:
         while True:
             tic = time.perf_counter()
@@ -271,7 +273,8 @@ def _finish_timing(timing: dict, be: VioBackend, total_s: float, sequence_s: flo
             "realtime_factor_vio": sequence_s / processing if processing > 0 else None,
             "realtime_factor_total": sequence_s / total_s if total_s > 0 else None,
             "note": "realtime_factor_vio = sequence_s / (frontend + backend); _total adds waiting for "
-            "images (image_load; decoded ahead on a second thread, image_decode s of it)",
+            "images (image_load; decoded decode_ahead frames ahead on a second thread, or on the main "
+            "thread when it is 0; image_decode s of it)",
         }
     )
 
