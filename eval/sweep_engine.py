@@ -165,11 +165,14 @@ def execute_run(task: dict, *_dependencies) -> dict:
     tmp = final.with_name(f"{final.name}.tmp-{uuid.uuid4().hex[:8]}")
     tmp.mkdir(parents=True)
     (tmp / SPEC_FILE).write_text(json.dumps(task["spec"], indent=1, default=str))
+    # One thread per run: the workers fill the cores, and a BLAS pool or a frame-decoding thread
+    # on top only contends (docs/vio.md, "Decoding ahead").
     env = {
         **os.environ,
         "OPENBLAS_NUM_THREADS": "1",
         "OMP_NUM_THREADS": "1",
         "MKL_NUM_THREADS": "1",
+        "VIMU_DECODE_AHEAD": "0",
         "MPLBACKEND": "Agg",
     }
     wall = time.perf_counter()

@@ -10,10 +10,16 @@ from pathlib import Path
 import pytest
 
 # One thread per test process: the suite runs one process per core (`-n 2` on two cores), and
-# OpenBLAS's and OpenCV's thread pools on top of that only contend (set before numpy or cv2 load;
-# subprocesses inherit it). A value already in the environment wins.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "OPENCV_FOR_THREADS_NUM"):
-    os.environ.setdefault(_var, "1")
+# OpenBLAS's and OpenCV's thread pools or the VIO's frame-decoding thread on top of that only
+# contend (set before numpy or cv2 load; subprocesses inherit it). A value already in the
+# environment wins.
+for _var, _value in (
+    ("OPENBLAS_NUM_THREADS", "1"),
+    ("OMP_NUM_THREADS", "1"),
+    ("OPENCV_FOR_THREADS_NUM", "1"),
+    ("VIMU_DECODE_AHEAD", "0"),
+):
+    os.environ.setdefault(_var, _value)
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
