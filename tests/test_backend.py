@@ -253,6 +253,7 @@ def test_camera_blackout_recovers():
     assert rmse_dark <= max(2.0 * rmse_clean, 0.002 * length), (rmse_dark, rmse_clean)
 
 
+@pytest.mark.slow
 def test_wrong_intrinsics_refined_in_the_graph():
     """fx +1 %, fy −0.7 %, cx +3 px, cy −2 px handed to the back end: the calibration variable
     K(0) moves every one of them towards the truth, and the track stays within 0.5 % of the path."""

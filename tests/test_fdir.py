@@ -92,6 +92,7 @@ def test_persistent_threshold_sets_the_latch_rate():
     assert h1 > h
 
 
+@pytest.mark.slow
 def test_bias_step_detected_isolated_and_refused_without_it():
     array = _magpie()
     rng = np.random.default_rng(2)
@@ -351,6 +352,7 @@ def test_cli_inject_then_fdir_finds_it(tmp_path, capsys):
     assert set(events[0]) >= {"t_ns", "imu", "sensor", "kind", "statistic", "threshold"}
 
 
+@pytest.mark.slow
 def test_virtual_source_with_fdir_drops_the_imu_and_switches_noise():
     from vimu.core.sequence import Sequence
     from vimu.fusion import simulate as sim

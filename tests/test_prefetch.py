@@ -112,6 +112,7 @@ def test_a_bad_look_ahead_in_the_environment_names_the_variable(monkeypatch, val
 
 # The clip starts moving, so the initialization warns; that is not what this test is about.
 @pytest.mark.filterwarnings("ignore:.*moves during initialization:UserWarning")
+@pytest.mark.slow
 @pytest.mark.parametrize("ahead", ["0", "4"])
 def test_a_vio_run_stops_at_a_frame_that_cannot_be_decoded(monkeypatch, ahead):
     # Through the pipeline: the loader's error reaches the caller of run_vio unchanged, from the

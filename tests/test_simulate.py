@@ -41,6 +41,7 @@ def test_static_specific_force_reads_plus_g_on_up_axis():
         np.testing.assert_allclose(samples.gyro, 0.0, atol=1e-15)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["ground", "handheld"])
 def test_integrating_noise_free_imu_reproduces_truth_within_1mm_over_60s(kind):
     loop = hallway_loop()

@@ -67,6 +67,7 @@ def test_calibration_error_has_exactly_the_given_size():
     assert np.linalg.norm(cal.p_body_imu - [0.1, 0.0, 0.0]) == pytest.approx(0.004, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_run_past_its_timeout_is_killed_and_recorded_failed(tmp_path):
     task = {
         "out": str(tmp_path),
