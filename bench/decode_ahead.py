@@ -37,14 +37,19 @@ def child(duration_s: float, seed: int) -> None:
 
     from vimu.datasets.synth.sequence import SynthConfig, synthesize
     from vimu.vio.config import resolve
-    from vimu.vio.imu_source import VirtualImu
     from vimu.vio.pipeline import run_vio
 
     warnings.simplefilter("ignore")
     config = SynthConfig(preset="hallway", duration_s=duration_s, seed=seed, camera_rate_hz=20.0)
     seq = synthesize(config).sequence
-    run_config = resolve({"dataset": {"path": "synthetic"}, "imu_source": {"virtual": ["imu1", "imu2"]}})
-    source = VirtualImu.from_sequence(seq, ["imu1", "imu2", "imu3", "imu4", "imu5"], "calibration")
+    run_config = resolve(
+        {
+            "dataset": {"path": "synthetic"},
+            "imu_source": {"virtual": ["imu1", "imu2", "imu3", "imu4", "imu5"]},
+            "noise": "calibration",  # the rendered hallway has no static segment for `allan`
+        }
+    )
+    source = run_config.source.build(seq, run_config.noise)
     wall, cpu = time.perf_counter(), time.process_time()
     result = run_vio(seq, source, progress=False, **run_config.vio_kwargs())
     traj = result.trajectory
@@ -60,8 +65,10 @@ def child(duration_s: float, seed: int) -> None:
 def batch(n: int, ahead: str, duration_s: float, seed: int) -> dict:
     """``n`` runs started at once with ``VIMU_DECODE_AHEAD=ahead``; the batch's wall time and
     each run's figures."""
-    # The sweep's environment for its runs: one BLAS thread per run.
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "VIMU_DECODE_AHEAD": ahead}
+    from vimu.eval.sweep_engine import RUN_ENV
+
+    # The sweep's environment for its runs (one thread each), but for the mode under test.
+    env = {**os.environ, **RUN_ENV, "VIMU_DECODE_AHEAD": ahead}
     cmd = [sys.executable, __file__, "--child", "--duration", str(duration_s), "--seed", str(seed)]
     tic = time.perf_counter()
     procs = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True) for _ in range(n)]

@@ -46,6 +46,16 @@ STDERR_TAIL_LINES = 20
 DEFAULT_WORKER_MEMORY = "2GiB"
 #: What the index copies from a run's result.json ("process": forked or fresh).
 RESULT_KEYS = ("returncode", "error", "stderr_tail", "seconds", "process")
+# A run's environment on top of the worker's: one thread per run, since the workers fill the
+# cores and a BLAS pool or a frame-decoding thread on top only contends (docs/vio.md,
+# "Decoding ahead").
+RUN_ENV = {
+    "OPENBLAS_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "VIMU_DECODE_AHEAD": "0",
+    "MPLBACKEND": "Agg",
+}
 
 
 @dataclass(frozen=True)
@@ -165,16 +175,7 @@ def execute_run(task: dict, *_dependencies) -> dict:
     tmp = final.with_name(f"{final.name}.tmp-{uuid.uuid4().hex[:8]}")
     tmp.mkdir(parents=True)
     (tmp / SPEC_FILE).write_text(json.dumps(task["spec"], indent=1, default=str))
-    # One thread per run: the workers fill the cores, and a BLAS pool or a frame-decoding thread
-    # on top only contends (docs/vio.md, "Decoding ahead").
-    env = {
-        **os.environ,
-        "OPENBLAS_NUM_THREADS": "1",
-        "OMP_NUM_THREADS": "1",
-        "MKL_NUM_THREADS": "1",
-        "VIMU_DECODE_AHEAD": "0",
-        "MPLBACKEND": "Agg",
-    }
+    env = {**os.environ, **RUN_ENV}
     wall = time.perf_counter()
     timeout_s = float(task["timeout_s"])
     lost = None
